@@ -70,10 +70,15 @@ def _umask() -> int:
     return mask
 
 
-def write_atomic(path: Path | str, write) -> Path:
-    """Write ``path`` atomically: ``write(fh)`` fills a hidden temporary file beside it (flushed and fsynced,
-    with the permissions a plain ``open()`` would give), which is then renamed into place; on any error the
-    temporary file is removed and ``path`` is untouched."""
+def write_atomic(path: Path | str, write, fsync: bool = True) -> Path:
+    """Write ``path`` atomically: ``write(fh)`` fills a hidden temporary file beside it (flushed, fsynced
+    unless ``fsync=False``, with the permissions a plain ``open()`` would give), which is then renamed into
+    place; on any error the temporary file is removed and ``path`` is untouched.
+
+    Without the fsync the write is still atomic against a killed process (the rename happens only after
+    the last byte was handed to the kernel), not against a power failure; callers that pass
+    ``fsync=False`` must detect a file that never reached the disk (see
+    :meth:`carsway.fleet.FleetDataset.partition_ok`)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     try:
@@ -82,7 +87,8 @@ def write_atomic(path: Path | str, write) -> Path:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
-            os.fsync(fh.fileno())
+            if fsync:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import mmap
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -103,10 +104,14 @@ def file_stamp(path: Path | str) -> str:
 
 
 def content_hash(path: Path | str) -> str:
-    """``sha256:<hex>`` of a log's bytes, streamed in 1 MiB chunks.
+    """``sha256:<hex>`` of a log's bytes.
 
     A log folder (e.g. a Sensor Logger export) hashes the relative name,
-    size and bytes of each of its non-hidden files in sorted order.
+    size and bytes of each of its non-hidden files in sorted order.  A
+    regular file is hashed through a memory map: one call that holds no GIL
+    while it runs (the fleet hashes on a second thread during the
+    analysis), and no copy of the bytes; other files (pipes, empty files)
+    are read in 1 MiB chunks.
 
     Raises
     ------
@@ -122,16 +127,30 @@ def content_hash(path: Path | str) -> str:
                 h.update(str(f.relative_to(path)).encode("utf-8") + b"\0")
                 h.update(str(f.stat().st_size).encode("ascii") + b"\0")
             with open(f, "rb", buffering=0) as fh:
-                buf = bytearray(HASH_CHUNK_BYTES)
-                view = memoryview(buf)
-                while True:
-                    n = fh.readinto(buf)
-                    if not n:
-                        break
-                    h.update(view[:n])
+                _hash_file(h, fh)
     except OSError as exc:
         raise IngestError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     return "sha256:" + h.hexdigest()
+
+
+def _hash_file(h, fh) -> None:
+    """Feed the bytes of the open binary file ``fh`` to the hash ``h``."""
+    try:
+        size = os.fstat(fh.fileno()).st_size
+        mapped = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size > 0 else None
+    except (OSError, ValueError):  # not mappable (a pipe, a special file): read it
+        mapped = None
+    if mapped is not None:
+        with mapped:
+            h.update(mapped)
+        return
+    buf = bytearray(HASH_CHUNK_BYTES)
+    view = memoryview(buf)
+    while True:
+        n = fh.readinto(buf)
+        if not n:
+            break
+        h.update(view[:n])
 
 
 def default_jobs() -> int:

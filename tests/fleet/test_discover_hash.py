@@ -57,12 +57,26 @@ def test_exclude_and_errors(demo, tmp_path):
 
 def test_content_hash_is_sha256_of_the_bytes(tmp_path):
     p = tmp_path / "a.bin"
-    data = bytes(range(256)) * 9000  # 2.3 MB: more than two hashing chunks
+    data = bytes(range(256)) * 9000  # 2.3 MB: more than two chunks of the read path
     p.write_bytes(data)
     # reference: hashlib over the whole content at once
     assert content_hash(p) == "sha256:" + hashlib.sha256(data).hexdigest()
     p.write_bytes(data[:-1] + b"\x00")
     assert content_hash(p) != "sha256:" + hashlib.sha256(data).hexdigest()
+    p.write_bytes(b"")  # an empty file cannot be memory-mapped: the read path
+    assert content_hash(p) == "sha256:" + hashlib.sha256(b"").hexdigest()
+
+
+def test_content_hash_read_path_matches_the_mapped_one(tmp_path):
+    """The chunked read used where a file cannot be mapped (a pipe) gives the same digest."""
+    import io
+
+    from carsway.fleet.settings import _hash_file
+
+    data = bytes(range(256)) * 9000
+    h = hashlib.sha256()
+    _hash_file(h, io.BytesIO(data))  # no fileno(): not mappable
+    assert h.hexdigest() == hashlib.sha256(data).hexdigest()
 
 
 def test_folder_hash_sees_renames_and_content(tmp_path):
