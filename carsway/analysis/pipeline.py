@@ -18,7 +18,6 @@ marked invalid with the reason.
 from __future__ import annotations
 
 import warnings
-from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -28,12 +27,12 @@ from carsway.analysis.comfort import ComfortTracker
 from carsway.analysis.config import AnalysisConfig
 from carsway.analysis.result import AnalysisResult
 from carsway.analysis.stream import RecordFramer, StreamDecimator, prefetch
-from carsway.channels import channels_of, parse_channel
+from carsway.channels import parse_channel
 from carsway.errors import AnalysisError, DataQualityWarning
 from carsway.ingest.gpsalign import attach_gps
 from carsway.ingest.registry import LogSource
 from carsway.recording import QualityFinding, Recording
-from carsway.signal import criteria, dominant, episodes, spectra, sperling
+from carsway.signal import dominant, spectra, sperling
 
 ProgressFn = Callable[[float, float], None]
 

@@ -46,6 +46,9 @@ class AnalysisResult:
         ``freq_hz`` and one PSD column per channel [(m/s^2)^2/Hz].
     summary : dict
         The content of ``summary.json``.
+    stft, focus : dict
+        STFT and enlarged-window spectrum of the carbody lateral channels (for the figures;
+        computed on first use, so a run without figures does not pay for them).
     """
 
     windows: pd.DataFrame
@@ -53,8 +56,20 @@ class AnalysisResult:
     series_fs_hz: float
     psd: pd.DataFrame
     summary: dict
-    stft: dict = field(default_factory=dict)
-    focus: dict = field(default_factory=dict)
+    _figure_views: dict = field(default_factory=dict, repr=False, compare=False)  # filled on first use
+
+    @property
+    def stft(self) -> dict:
+        return self._views_for_figures()["stft"]
+
+    @property
+    def focus(self) -> dict:
+        return self._views_for_figures()["focus"]
+
+    def _views_for_figures(self) -> dict:
+        if not self._figure_views:
+            self._figure_views.update(_views(self.windows, self.series, self.series_fs_hz, self.summary))
+        return self._figure_views
 
     # --- construction ---------------------------------------------------------------------
     @classmethod
@@ -81,8 +96,7 @@ class AnalysisResult:
         }
         if comfort:
             summary["comfort"] = comfort_summary(windows, comfort, names, config.record_s)
-        return cls(windows=windows, series=series, series_fs_hz=series_fs_hz, psd=psd,
-                   summary=summary, **_views(windows, series, series_fs_hz, summary))
+        return cls(windows=windows, series=series, series_fs_hz=series_fs_hz, psd=psd, summary=summary)
 
     # --- files ------------------------------------------------------------------------------
     def write(self, out_dir: Path | str) -> dict[str, Path]:
@@ -115,8 +129,7 @@ class AnalysisResult:
         except (OSError, ValueError) as exc:
             raise IngestError(f"{out}: analysis tables missing or unreadable ({exc})") from None
         fs = float(summary["recording"]["series_fs_hz"])
-        return cls(windows=windows, series=series, series_fs_hz=fs, psd=psd, summary=summary,
-                   **_views(windows, series, fs, summary))
+        return cls(windows=windows, series=series, series_fs_hz=fs, psd=psd, summary=summary)
 
     # --- convenience ----------------------------------------------------------------------------
     @property

@@ -10,24 +10,24 @@ import queue
 import threading
 
 import numpy as np
-from scipy import signal as sps
+
+from carsway.signal.filters import kaiser_lowpass
 
 
 class StreamDecimator:
-    """Causal anti-aliased decimation by an integer factor, block by block, NaN-aware.
+    """Anti-aliased decimation by an integer factor, block by block, NaN-aware.
 
-    An 8th-order Butterworth low-pass at 0.4 of the output rate (state carried
-    across blocks), then every ``q``-th sample.  The filter's low-frequency
-    group delay is removed from the output times (:attr:`delay_s`), so a
-    decimated sample at index ``k`` belongs to time ``t0 + k / fs_out``.
+    A linear-phase FIR low-pass (:func:`carsway.signal.filters.kaiser_lowpass`: flat to 0.4 of
+    the output rate, 60 dB from 0.6 of it), evaluated only at every ``q``-th sample (the last
+    ``n_taps - 1`` input samples carried across blocks).  Its delay of ``(n_taps - 1) / 2``
+    input samples is exact at every frequency and is removed from the output times
+    (:attr:`delay_s`), so a decimated sample at index ``k`` belongs to time ``t0 + k / fs_out``.
+    Before the first sample the input is taken as constant (no start transient).
 
-    Gaps: ``NaN`` input is replaced by zero for filtering, and every output
-    sample whose filter memory (``settle_s``) touches a ``NaN`` is ``NaN``.
+    Gaps: ``NaN`` input is replaced by zero for filtering, and every output sample whose taps
+    touch a ``NaN`` is ``NaN`` (365 taps = 0.36 s at 1 kHz to 50 Hz).
 
-    The filter runs in float32 (twice as fast as float64 on long logs); its
-    rounding error, ~1e-5 m/s^2 on a 0.3 m/s^2 rms signal, is far below any
-    accelerometer's noise floor.  Results do not depend on how the log is cut
-    into blocks (same operations, state carried).
+    Results do not depend on how the log is cut into blocks (the same products, state carried).
 
     Parameters
     ----------
@@ -37,56 +37,59 @@ class StreamDecimator:
         Wanted output rate [Hz]; the factor is ``q = max(1, floor(fs/target))``.
     """
 
-    def __init__(self, fs_hz: float, target_fs_hz: float, settle_s: float = 0.25):
+    def __init__(self, fs_hz: float, target_fs_hz: float):
         self.fs_hz = float(fs_hz)
         self.q = max(1, int(np.floor(self.fs_hz / target_fs_hz + 1e-9)))
         self.fs_out_hz = self.fs_hz / self.q
         self._phase = 0  # index (mod q) of the next input sample
         if self.q > 1:
-            sos = sps.butter(8, 0.4 * self.fs_out_hz, fs=self.fs_hz, output="sos")
-            self.sos = sos.astype(np.float32)
-            self._zi = None
-            b, a = sps.sos2tf(sos)
-            w, gd = sps.group_delay((b, a), w=[2 * np.pi * 1.0 / self.fs_hz])
-            self.delay_samples = float(gd[0])
+            self.taps = kaiser_lowpass(self.q)
+            self.delay_samples = (len(self.taps) - 1) / 2.0
+            # polyphase form: the reversed taps, zero-padded in front to P whole rows of q
+            n_rows = -(-len(self.taps) // self.q)
+            self._pad = n_rows * self.q - len(self.taps)
+            padded = np.concatenate((np.zeros(self._pad), self.taps[::-1]))
+            self._poly = np.ascontiguousarray(padded.reshape(n_rows, self.q).T)  # (q, P)
         else:
-            self.sos = None
+            self.taps = None
             self.delay_samples = 0.0
         self.delay_s = self.delay_samples / self.fs_hz
-        self._settle = int(np.ceil(settle_s * self.fs_hz)) if self.q > 1 else 0
-        self._nan_tail = 0  # samples of NaN influence still pending from the previous block
+        self._hist = None  # last n_taps - 1 input samples (NaN as 0) and where they were NaN
+        self._hist_bad = None
 
     def process(self, x: np.ndarray) -> np.ndarray:
         """Decimate the next block ``x``; returns the output samples it completes."""
         x = np.asarray(x, dtype=float)
         if self.q == 1:
             return x.copy()
+        n_taps = len(self.taps)
         bad = ~np.isfinite(x)
-        xf = (np.where(bad, 0.0, x) if bad.any() else x).astype(np.float32)
-        if self._zi is None:
-            first = xf[0] if len(xf) else 0.0
-            self._zi = (sps.sosfilt_zi(self.sos.astype(float)) * first).astype(np.float32)
-        y, self._zi = sps.sosfilt(self.sos, xf, zi=self._zi)
-        y = y.astype(float)
-        # NaN influence: each bad sample poisons the next `settle` outputs.
-        poisoned = np.zeros(len(x), dtype=bool)
-        if self._nan_tail:
-            poisoned[: self._nan_tail] = True
-        if bad.any():
-            idx = np.flatnonzero(bad)
-            # mark [i, i + settle] for every bad i via a cumulative count
-            marks = np.zeros(len(x) + 1, dtype=np.int64)
-            np.add.at(marks, idx, 1)
-            ends = np.minimum(idx + self._settle + 1, len(x))
-            np.add.at(marks, ends, -1)
-            poisoned |= np.cumsum(marks[:-1]) > 0
-            last = idx[-1]
-            self._nan_tail = max(0, last + self._settle + 1 - len(x))
+        any_bad = bool(bad.any())
+        xf = np.where(bad, 0.0, x) if any_bad else x
+        if self._hist is None:
+            self._hist = np.full(n_taps - 1, xf[0] if len(xf) else 0.0)
+            self._hist_bad = np.zeros(n_taps - 1, dtype=bool)
+        buf = np.concatenate((np.zeros(self._pad), self._hist, xf))
+        start = (-self._phase) % self.q  # first sample of this block at a multiple of q
+        n_out = max(0, (len(x) - start + self.q - 1) // self.q)
+        # Output k is the dot product of the reversed taps with the n_taps samples ending at block
+        # sample start + k q, i.e. with rows k .. k + P - 1 of the signal cut into rows of q: one
+        # matrix product (rows x q) @ (q x P), then the sum of its P shifted columns.
+        n_poly = self._poly.shape[1]
+        rows = buf[start:start + (n_out + n_poly - 1) * self.q].reshape(-1, self.q)
+        z = rows @ self._poly
+        out = z[:n_out, 0].copy()
+        for p in range(1, n_poly):
+            out += z[p:p + n_out, p]
+        if any_bad or self._hist_bad.any():
+            bad_buf = np.concatenate((self._hist_bad, bad))
+            count = np.concatenate(([0], np.cumsum(bad_buf, dtype=np.int64)))
+            first = start + self.q * np.arange(n_out)
+            out[count[first + n_taps] - count[first] > 0] = np.nan
+            self._hist_bad = bad_buf[len(bad_buf) - (n_taps - 1):].copy()
         else:
-            self._nan_tail = max(0, self._nan_tail - len(x))
-        y[poisoned] = np.nan
-        start = (-self._phase) % self.q
-        out = y[start :: self.q].copy()  # a copy: a view would keep the full-rate block alive
+            self._hist_bad[:] = False
+        self._hist = buf[len(buf) - (n_taps - 1):].copy()  # a copy: keeps no full-rate block alive
         self._phase = (self._phase + len(x)) % self.q
         return out
 

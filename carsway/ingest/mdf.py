@@ -28,6 +28,7 @@ without it this reader is not registered.
 from __future__ import annotations
 
 import gc
+import importlib.util
 import sys
 import warnings
 from pathlib import Path
@@ -35,7 +36,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-import asammdf  # noqa: F401  (optional dependency: ImportError keeps the reader unregistered)
+if importlib.util.find_spec("asammdf") is None:  # optional dependency: ImportError keeps the reader unregistered
+    raise ImportError("asammdf is not installed")
+# asammdf itself is imported by the reader when an MDF file is read (importing it costs 0.4 s)
 
 from carsway.errors import DataQualityWarning, IngestError
 from carsway.ingest.daq import DaqChannel, TimeBase, file_metadata, library_log_findings, recording_from_daq

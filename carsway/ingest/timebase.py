@@ -660,6 +660,9 @@ class StreamGrid:
             return {k: np.empty(0) for k in data}
         if self.t0 is None:
             self.t0 = float(t[0])
+        fast = self._contiguous(t, data)
+        if fast is not None:
+            return fast
         if self._prev_t is not None:
             T = np.concatenate(([self._prev_t], t))
             V = {k: np.concatenate(([self._prev_v[k]], v)) for k, v in data.items()}
@@ -720,6 +723,24 @@ class StreamGrid:
         self._prev_t = float(T[-1])
         self._prev_v = {k: float(v[-1]) for k, v in V.items()}
         return out
+
+    def _contiguous(self, t: np.ndarray, data: dict) -> dict | None:
+        """The common case, without copies: every stamp on the grid, one sample after the other.
+
+        The batch starts at the next grid index and steps by exactly one index, so there is
+        nothing to fill, drop or interpolate (no gap, duplicate or backward step can hide in it).
+        Returns the batch's channels as they are, or None for the general path.
+        """
+        g = (t - self.t0) * self.fs_hz
+        k = np.rint(g)
+        if k[0] != self.next_k or (k.size > 1 and not np.all(np.diff(k) == 1.0)):
+            return None
+        if not np.all(np.abs(g - k) < LATTICE_TOLERANCE):
+            return None
+        self.next_k = int(k[-1]) + 1
+        self._prev_t = float(t[-1])
+        self._prev_v = {name: float(v[-1]) for name, v in data.items()}
+        return data
 
     def summary_findings(self) -> list[QualityFinding]:
         """Findings known only at the end of the stream (duplicates, gap count)."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from carsway.analysis.result import AnalysisResult
 from carsway.channels import channels_of
-from carsway.report.html import SPERLING_LIMIT, Section, figure_png, fmt, new_figure, write_report
+from carsway.report.html import SPERLING_LIMIT, Section, envelope, figure_png, fmt, new_figure, write_report
 
 KMH = 3.6
 
@@ -35,7 +35,7 @@ def plot_time_history(result: AnalysisResult, name: str):
     fig, (a1, a2) = new_figure(10, 5.6, 2, 1)
     s = result.series
     t = s["time_s"].to_numpy()
-    a1.plot(t, s[name].to_numpy(), lw=0.4, color="0.15")
+    a1.plot(*envelope(t, s[name].to_numpy()), lw=0.4, color="0.15")  # min/max per pixel column
     _shade(a1, _episodes(result, name))
     a1.set_xlabel("time [s]")
     a1.set_ylabel(f"{name} [m/s²]")

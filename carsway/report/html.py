@@ -12,29 +12,33 @@ import html
 import io
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from carsway.outputs import write_bytes_atomic, write_text_atomic  # noqa: E402
+from carsway.outputs import write_bytes_atomic, write_text_atomic
 
 SPERLING_LIMIT = 2.5  # GB/T 5599-2019 "excellent" limit for passenger cars, drawn on every plot
 
 
 def new_figure(width_in: float = 10.0, height_in: float = 4.0, nrows: int = 1, ncols: int = 1, **kw):
-    """A Figure with an Agg canvas and its axes (``squeeze`` like pyplot.subplots)."""
+    """A Figure with an Agg canvas and its axes (``squeeze`` like pyplot.subplots).
+
+    matplotlib is imported here, on the first figure, not with this module: importing it costs
+    0.2-0.4 s, which a run without figures (``--no-figures``, ``--json``) should not pay.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width_in, height_in), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, **kw)
     return fig, axes
 
 
-def figure_png(fig: Figure, dpi: int = 110) -> bytes:
+def figure_png(fig, dpi: int = 110) -> bytes:
     """PNG bytes of ``fig``."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
@@ -56,6 +60,40 @@ def esc(text) -> str:
     if text is None:
         return "&mdash;"
     return html.escape(_INVISIBLE.sub(_visible, str(text)), quote=True)
+
+
+def envelope(t, x, n_bins: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """A long trace reduced to its minimum and maximum in each of ``n_bins`` time bins, for plotting.
+
+    A line of 180,000 points (one hour at 50 Hz) costs matplotlib 1.5 s to draw and looks the same
+    as the band between each pixel column's extremes: the figures are 1,100 pixels wide, so 2,000
+    bins draw the same picture in 0.1 s.  Within a bin the minimum and maximum keep their time
+    order; a bin with no finite sample is NaN (the line breaks at a gap, as it did before).
+    Traces of at most ``4 n_bins`` points are returned unchanged.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if x.size <= 4 * n_bins:
+        return t, x
+    edges = np.linspace(0, x.size, n_bins + 1).astype(np.int64)
+    starts = edges[:-1]
+    filled = np.where(np.isfinite(x), x, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins
+        lo = np.fmin.reduceat(filled, starts)
+        hi = np.fmax.reduceat(filled, starts)
+    gap = np.add.reduceat(~np.isfinite(filled), starts) > 0
+    # where in the bin each extreme lies, so the pair is drawn in time order
+    i_lo = np.array([a + int(np.nanargmin(filled[a:b])) if np.isfinite(lo[k]) else a
+                     for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))])
+    i_hi = np.array([a + int(np.nanargmax(filled[a:b])) if np.isfinite(hi[k]) else a
+                     for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))])
+    first = np.minimum(i_lo, i_hi)
+    second = np.maximum(i_lo, i_hi)
+    tt = np.column_stack((t[first], t[second])).ravel()
+    xx = np.column_stack((x[first], x[second])).ravel()
+    xx[np.repeat(gap, 2)] = np.nan  # a bin that touches a gap breaks the line
+    return tt, xx
 
 
 def fmt(value, digits: int = 3) -> str:

@@ -13,7 +13,6 @@ from functools import lru_cache
 from typing import Literal
 
 import numpy as np
-import scipy.signal
 
 from carsway.errors import AnalysisError, ParameterError
 
@@ -95,9 +94,32 @@ def seconds_to_samples(duration_s: float, fs_hz: float, name: str) -> int:
     return n
 
 
+#: General cosine window coefficients ``a_k`` of ``w[n] = sum_k (-1)^k a_k cos(2 pi k n / N)``, the
+#: values of ``scipy.signal.windows`` (Harris, "On the use of windows for harmonic analysis with the
+#: discrete Fourier transform", Proc. IEEE 66 (1978); flat top: D'Antona & Ferrero 2006, as scipy).
+_COSINE_WINDOWS: dict[str, tuple[float, ...]] = {
+    "hann": (0.5, 0.5),
+    "hamming": (0.54, 0.46),
+    "blackman": (0.42, 0.50, 0.08),
+    "blackmanharris": (0.35875, 0.48829, 0.14128, 0.01168),
+    "flattop": (0.21557895, 0.41663158, 0.277263158, 0.083578947, 0.006947368),
+    "boxcar": (1.0,),
+    "rectangular": (1.0,),
+}
+
+
 @lru_cache(maxsize=64)
 def _window_cached(name: str, n: int) -> np.ndarray:
-    w = scipy.signal.get_window("boxcar" if name == "rectangular" else name, n, fftbins=True)
+    # periodic: the symmetric window of n + 1 points without its last one (scipy's fftbins=True);
+    # NumPy here rather than scipy.signal.get_window, whose import costs 0.8 s (equal to 1e-15: tests)
+    if n == 1:  # scipy's convention for a one-point window
+        w = np.ones(1)
+        w.setflags(write=False)
+        return w
+    phase = 2.0 * np.pi * np.arange(n) / n
+    w = np.zeros(n)
+    for k, a in enumerate(_COSINE_WINDOWS[name]):
+        w += (-1) ** k * a * np.cos(k * phase)
     w.setflags(write=False)
     return w
 

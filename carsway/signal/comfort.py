@@ -60,7 +60,6 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-import scipy.signal
 
 from carsway.errors import AnalysisError, ParameterError
 from carsway.signal._common import as_records, as_signal, check_choice, check_fs, finite_runs
@@ -266,6 +265,8 @@ def _pad3(c) -> np.ndarray:
 
 def _bilinear(b, a, fs: float, f_warp: float) -> tuple[np.ndarray, np.ndarray]:
     """Bilinear transform ``s = c (z - 1)/(z + 1)`` with ``c`` prewarping ``f_warp`` [Hz]."""
+    import scipy.signal  # imported where used: it costs 0.8 s, and most analyses need no weighting filter
+
     wp = 2 * np.pi * min(f_warp, 0.4 * fs)
     c = wp / np.tan(wp / (2 * fs))
     bz, az = scipy.signal.bilinear(b, a, fs=c / 2.0)
@@ -341,6 +342,8 @@ def _grid(lo: float, hi: float, n: int = 400) -> np.ndarray:
 
 @lru_cache(maxsize=128)
 def _design(weighting: str, fs: float) -> WeightingDesign:
+    import scipy.signal  # lazily, as in _bilinear
+
     p = WEIGHTINGS[weighting]
     stages = _stages(p)
     f_top = min(NOMINAL_RANGE_HZ[1], 0.45 * fs)
@@ -475,6 +478,8 @@ class WeightingFilter:
     """
 
     def __init__(self, weighting: str, fs_hz: float):
+        import scipy.signal  # lazily, as in _bilinear
+
         self.design = weighting_design(weighting, fs_hz)
         self.sos = self.design.sos.copy()
         self._zi0 = scipy.signal.sosfilt_zi(self.sos)
@@ -484,6 +489,8 @@ class WeightingFilter:
 
     def process(self, x) -> np.ndarray:
         """Weight the next block ``x`` [m/s^2]; returns the weighted block [m/s^2]."""
+        import scipy.signal  # lazily, as in _bilinear
+
         x = as_signal(x)
         out = np.full(x.shape, np.nan)
         finite = np.isfinite(x)

@@ -13,7 +13,6 @@ from functools import lru_cache
 
 import numpy as np
 import pandas as pd
-import scipy.fft
 
 from carsway.errors import AnalysisError, ParameterError
 from carsway.signal._common import (
@@ -177,7 +176,7 @@ def dominant_frequency_records(records_2d, fs_hz: float, band_hz=SWAY_BAND_HZ, w
         if use_matmul:
             power = _band_power_dft(block, mean, window, n, n_fft, j0, j1) * gain2
         else:
-            spec = scipy.fft.rfft((block - mean[:, None]) * w, n=n_fft, axis=-1)[:, j0:j1 + 1]
+            spec = np.fft.rfft((block - mean[:, None]) * w, n=n_fft, axis=-1)[:, j0:j1 + 1]
             power = (spec.real**2 + spec.imag**2) * gain2
         f_pk, p_pk, prom = _peak_from_power(power, freq, in_band, natural)
         out["freq_hz"][rows] = f_pk

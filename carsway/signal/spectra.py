@@ -7,7 +7,9 @@ scaled the same way, and a Welch power spectral density for long logs.
 Conventions
 -----------
 * One-sided spectra; frequencies from 0 to the Nyquist frequency ``fs_hz / 2``.
-* Windows are periodic (DFT-even) ``scipy.signal.get_window`` windows.
+* Windows are periodic (DFT-even) windows, as ``scipy.signal.get_window`` gives them.
+* FFTs are NumPy's (pocketfft, as ``scipy.fft``); ``scipy.signal`` is imported only by :func:`stft`
+  (importing it costs 0.8 s, a third of analysing a one-hour log).
 * Amplitude spectra are *peak* amplitudes: ``A_k = 2 |X_k| / sum(w)`` (``|X_k| / sum(w)`` at
   DC and at the Nyquist bin of an even length), the coherent-gain ("window-amplitude")
   correction, so a sine of peak amplitude 0.5 m/s^2 on a bin reads 0.5.
@@ -21,8 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-import scipy.fft
-import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 
 from carsway.errors import AnalysisError, ParameterError
@@ -186,7 +186,7 @@ class WelchAccumulator:
             )
         scale = _one_sided_factor(self.nperseg) / (self.fs_hz * float(self._win @ self._win))
         return PsdResult(
-            freq_hz=scipy.fft.rfftfreq(self.nperseg, 1.0 / self.fs_hz),
+            freq_hz=np.fft.rfftfreq(self.nperseg, 1.0 / self.fs_hz),
             psd_m2ps4_per_hz=self._sum / self._n * scale,
             n_averages=self._n,
             fs_hz=self.fs_hz,
@@ -206,7 +206,7 @@ def _periodogram_sum(segs: np.ndarray, win: np.ndarray, detrend: str) -> np.ndar
     else:
         tmp = detrend_rows(segs, detrend)
         tmp *= win
-    spec = scipy.fft.rfft(tmp, axis=-1, overwrite_x=True)
+    spec = np.fft.rfft(tmp, axis=-1)
     del tmp
     flat = spec.view(np.float64)  # interleaved re, im
     np.square(flat, out=flat)
@@ -332,10 +332,10 @@ def amplitude_spectrum(x, fs_hz: float, window: str = "hann", detrend: str = "co
             f"choose a gap-free interval or use welch_psd, which skips segments with gaps"
         )
     w = get_window(window, x.size)
-    spec = scipy.fft.rfft(detrend_rows(x, detrend) * w)
+    spec = np.fft.rfft(detrend_rows(x, detrend) * w)
     amp = np.abs(spec) * (_one_sided_factor(x.size) / w.sum())
     return SpectrumResult(
-        freq_hz=scipy.fft.rfftfreq(x.size, 1.0 / fs), amplitude_mps2=amp, fs_hz=fs,
+        freq_hz=np.fft.rfftfreq(x.size, 1.0 / fs), amplitude_mps2=amp, fs_hz=fs,
         resolution_hz=fs / x.size, window=window,
     )
 
@@ -432,6 +432,8 @@ def stft(x, fs_hz: float, window_s: float = 10.0, hop_s: float = 1.0, fmax_hz: f
         raise AnalysisError(
             f"signal of {x.size / fs:g} s is shorter than one STFT frame of {m / fs:g} s; pass a shorter window_s"
         )
+    import scipy.signal  # here, not at module level: see the module docstring
+
     sft = scipy.signal.ShortTimeFFT(np.array(get_window(window, m)), hop, fs,
                                     fft_mode="onesided2X", scale_to="magnitude")
     # Frame p covers samples [p*hop - m_num_mid, p*hop - m_num_mid + m); keep the frames wholly inside.
@@ -458,7 +460,7 @@ def stft(x, fs_hz: float, window_s: float = 10.0, hop_s: float = 1.0, fmax_hz: f
     for sl in chunk_rows(p1 - p0, sft.mfft):
         fr = frames_all[starts[sl]]
         fr = fr - fr.mean(axis=1, keepdims=True)
-        spec = np.abs(scipy.fft.rfft(fr * win, n=sft.mfft, axis=1)[:, :n_keep])
+        spec = np.abs(np.fft.rfft(fr * win, n=sft.mfft, axis=1)[:, :n_keep])
         out[:, sl] = (spec * fac[:n_keep]).T
     out[:, bad] = np.nan
     return StftResult(
@@ -499,11 +501,11 @@ def band_power(records_2d_or_1d, fs_hz: float, band_hz) -> np.ndarray | float:
     rec = as_records(records_2d_or_1d)
     lo, hi = check_band(band_hz, fs, allow_zero=True)
     n_rec, n = rec.shape
-    freq = scipy.fft.rfftfreq(n, 1.0 / fs)
+    freq = np.fft.rfftfreq(n, 1.0 / fs)
     c = np.where((freq >= lo) & (freq <= hi), _one_sided_factor(n), 0.0) / float(n) ** 2
     out = np.full(n_rec, np.nan)
     good = np.flatnonzero(~nan_rows(rec))
     for sl in chunk_rows(good.size, n):
-        spec = scipy.fft.rfft(rec[good[sl]], axis=-1)
+        spec = np.fft.rfft(rec[good[sl]], axis=-1)
         out[good[sl]] = (spec.real**2 + spec.imag**2) @ c
     return float(out[0]) if one else out

@@ -12,7 +12,6 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-import scipy.fft
 
 from carsway.errors import AnalysisError, ParameterError
 from carsway.signal._common import (
@@ -164,7 +163,7 @@ def _check_band(band_hz, fs_hz: float) -> tuple[float, float, bool]:
 
 def _band_lines(n: int, fs: float, lo: float, hi: float):
     """Indices, frequencies and one-sided factors of the rfft lines in [lo, hi]."""
-    freq = scipy.fft.rfftfreq(n, 1.0 / fs)
+    freq = np.fft.rfftfreq(n, 1.0 / fs)
     idx = np.flatnonzero((freq >= lo * (1 - 1e-12)) & (freq <= hi * (1 + 1e-12)))
     if idx.size == 0:
         raise AnalysisError(
@@ -279,7 +278,7 @@ def sperling_of_records(records_2d, fs_hz: float, direction: str, method: str = 
             block = detrend_rows(block, detrend)
         # "constant": removing the mean changes only the DC line, which is never in the band (low > 0),
         # so the records are transformed as they are (no copy).
-        mag = np.abs(scipy.fft.rfft(block, axis=-1)[:, idx[0]:top])[:, idx - idx[0]]
+        mag = np.abs(np.fft.rfft(block, axis=-1)[:, idx[0]:top])[:, idx - idx[0]]
         s = (mag * mag * mag) @ weight if method == "gbt5599" else (mag * mag) @ weight
         out[rows] = const * s**expo
     return out
