@@ -10,8 +10,10 @@ Measured, in this order (each fleet run into a fresh dataset, summaries off):
 
 * floor: ``analyze(open_log(path))`` in this process on every ``--ref-every``-th
   log - what analysing one log costs without the fleet;
-* paired overhead: on the same sampled logs, the floor and the fleet's whole
-  per-log work in this process, alternating in random order (robust to load);
+* paired overhead, on the same sampled logs, alternating in random order (robust to load and to the
+  drift of this machine's speed, which moves a floor measured a minute apart by up to 20 %): in a
+  pool worker (the floor and the work unit, the driver writing on the other core: the default path)
+  and in this process (the work unit plus the partition file and journal line: the ``--jobs 1`` path);
 * ``--jobs 1`` (in-process), a process pool of 1 worker and of 2 workers,
   optionally a Dask LocalCluster of 1 and 2 worker processes (``--dask``);
 * the re-run with nothing to do (hashing and skipping every log);
@@ -143,6 +145,82 @@ def paired_overhead(logs: list[Path], every: int) -> list[float]:
     return ratios
 
 
+def _worker_floor(path: str) -> float:
+    """In a pool worker: ``analyze(open_log(path))``, its wall time [s]."""
+    import warnings
+
+    from carsway.analysis import analyze
+    from carsway.ingest import open_log
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = time.perf_counter()
+        analyze(open_log(path))
+        return time.perf_counter() - t
+
+
+def _worker_task(task):
+    """In a pool worker: the fleet's work unit, and its wall time [s] as the worker saw it."""
+    from carsway.fleet import analyze_task
+
+    t = time.perf_counter()
+    out = analyze_task(task)
+    return time.perf_counter() - t, out
+
+
+def paired_overhead_pool(logs: list[Path], every: int) -> list[float]:
+    """Per-log overhead of the fleet's work unit in a pool worker, paired on the same log.
+
+    The fleet's default path (``--jobs`` = cores): one pool worker runs, for
+    each sampled log in random order, the floor ``analyze(open_log(p))`` and
+    :func:`analyze_task` (hash on its second thread, fleet columns, Arrow
+    table, summary, pickling back), each timed inside the worker; meanwhile the
+    driver does its real share for each outcome (partition file, journal line)
+    on the other core, as in a fleet run.
+    """
+    import random
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    from carsway.fleet import FleetDataset, FleetSettings, LogTask, log_key
+    from carsway.fleet.backends import _init_worker
+
+    rng = random.Random(1)
+    settings = FleetSettings()
+    ratios = []
+    with tempfile.TemporaryDirectory(dir=HERE / "out") as tmp, \
+            ProcessPoolExecutor(1, initializer=_init_worker, initargs=(max(1, (os.cpu_count() or 1)),)) as pool:
+        ds = FleetDataset(Path(tmp) / "ds", create=True)
+        pending_write = None
+
+        def drive(out):
+            rel = ds.partition_path(out.key, out.vehicle, out.date)
+            ds.write_partition(rel, out.windows)
+            ds.record({"key": out.key, "path": out.path, "status": out.status, "summary": out.summary,
+                       "partition": rel})
+
+        pool.submit(_worker_floor, str(logs[0])).result()
+        pool.submit(_worker_task, LogTask(path=str(logs[0]), key=log_key(logs[0]), settings=settings)).result()
+        for p in logs[::every]:
+            times = {}
+            for name in rng.sample(["floor", "fleet"], 2):
+                if name == "floor":
+                    fut = pool.submit(_worker_floor, str(p))
+                else:
+                    fut = pool.submit(_worker_task, LogTask(path=str(p), key=log_key(p), settings=settings))
+                if pending_write is not None:  # the driver's share of the previous log, while the worker runs
+                    drive(pending_write)
+                    pending_write = None
+                r = fut.result()
+                if name == "floor":
+                    times["floor"] = r
+                else:
+                    times["fleet"], pending_write = r
+            ratios.append(times["fleet"] / times["floor"] - 1)
+        ds.close()
+    return ratios
+
+
 def fleet_run(logs_dir, name: str, **kw) -> dict:
     from carsway.fleet import FleetDataset, run_fleet
 
@@ -200,10 +278,16 @@ def main() -> None:
     print(f"floor: analyze(open_log(log)) in-process: {ref * 1e3:.0f} ms per log, {ref_cpu * 1e3:.0f} ms CPU "
           f"(mean of {len(logs[::args.ref_every])} logs; load {load()})")
 
+    ratios = paired_overhead_pool(logs, args.pairs_every)
+    q = statistics.quantiles(ratios, n=4)
+    print(f"paired per-log overhead in a pool worker (the default path: work unit vs floor on the same log, "
+          f"driver writing on the other core; {len(ratios)} pairs): median {100 * statistics.median(ratios):+.1f} % "
+          f"(quartiles {100 * q[0]:+.1f} % .. {100 * q[2]:+.1f} %)")
     ratios = paired_overhead(logs, args.pairs_every)
     q = statistics.quantiles(ratios, n=4)
-    print(f"paired per-log overhead (fleet work vs floor on the same log, {len(ratios)} pairs): median "
-          f"{100 * statistics.median(ratios):+.1f} % (quartiles {100 * q[0]:+.1f} % .. {100 * q[2]:+.1f} %)")
+    print(f"paired per-log overhead in one process (the --jobs 1 path: work unit, partition file and journal "
+          f"line one after the other vs floor; {len(ratios)} pairs): median {100 * statistics.median(ratios):+.1f} % "
+          f"(quartiles {100 * q[0]:+.1f} % .. {100 * q[2]:+.1f} %)")
 
     runs = []
     if not args.skip_inprocess:
