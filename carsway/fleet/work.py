@@ -244,10 +244,11 @@ def _column_arrays(w: pd.DataFrame) -> dict:
     cost a fifth of that.  ``column_arrays`` is not public API, hence the
     fallback.
     """
+    names = w.columns.tolist()  # one call: iterating pandas' Arrow-backed string index costs ~5 us a name
     arrays = getattr(getattr(w, "_mgr", None), "column_arrays", None)
-    if arrays is not None and len(arrays) == w.shape[1] and w.columns.is_unique:
-        return dict(zip(w.columns, arrays))
-    return {c: w[c].array for c in w.columns}
+    if arrays is not None and len(arrays) == len(names) and len(set(names)) == len(names):
+        return dict(zip(names, arrays))
+    return {c: w[c].array for c in names}
 
 
 def fleet_columns(result, arrays: dict | None = None) -> dict[str, np.ndarray]:
