@@ -14,6 +14,8 @@ Measured, in this order (each fleet run into a fresh dataset, summaries off):
   drift of this machine's speed, which moves a floor measured a minute apart by up to 20 %): in a
   pool worker (the floor and the work unit, the driver writing on the other core: the default path)
   and in this process (the work unit plus the partition file and journal line: the ``--jobs 1`` path);
+* with ``--abba BLOCKS``: scaling from 1 to 2 pool workers on blocks of the logs in A-B-B-A order
+  (drift cancels);
 * ``--jobs 1`` (in-process), a process pool of 1 worker and of 2 workers,
   optionally a Dask LocalCluster of 1 and 2 worker processes (``--dask``);
 * the re-run with nothing to do (hashing and skipping every log);
@@ -246,6 +248,31 @@ def fleet_run(logs_dir, name: str, **kw) -> dict:
             "blocks": blocks, "workers": workers, "load_before": before, "load_after": load(), "out": out}
 
 
+def scaling_abba(logs: list[Path], n_blocks: int) -> tuple[list[float], list[float]]:
+    """Wall times of 1- and 2-worker pool runs on the same blocks of logs, in A-B-B-A order.
+
+    The machine's speed drifts by up to 20 % within minutes; alternating the order block by
+    block (1 then 2 workers, then 2 then 1, ...) makes a linear drift cancel in the sums.
+    Each run is a fresh fleet run into a fresh dataset (its start-up included).
+    """
+    from carsway.fleet import run_fleet
+
+    size = len(logs) // n_blocks
+    t1, t2 = [], []
+    for b in range(n_blocks):
+        block = logs[b * size:(b + 1) * size]
+        order = (1, 2) if b % 2 == 0 else (2, 1)
+        for jobs in order:
+            out = HERE / "out" / f"fleet-ds-abba-{jobs}"
+            shutil.rmtree(out, ignore_errors=True)
+            t = time.perf_counter()
+            run_fleet(block, out, jobs=jobs, in_process=False, summarise=False)
+            (t1 if jobs == 1 else t2).append(time.perf_counter() - t)
+        print(f"  block {b + 1}/{n_blocks} ({len(block)} logs): 1 worker {t1[-1]:.1f} s, 2 workers {t2[-1]:.1f} s "
+              f"-> {t1[-1] / t2[-1]:.2f}x (load {load()})", flush=True)
+    return t1, t2
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--logs", type=int, default=1000)
@@ -255,8 +282,11 @@ def main() -> None:
     ap.add_argument("--pairs-every", type=int, default=5, help="paired overhead on every N-th log")
     ap.add_argument("--dask", action="store_true", help="also measure a Dask LocalCluster of 1 and 2 workers")
     ap.add_argument("--skip-inprocess", action="store_true")
+    ap.add_argument("--skip-runs", action="store_true", help="no whole-fleet runs: floor, A-B-B-A and pairs only")
     ap.add_argument("--subset", type=int, help="use only the first N logs of the generated set")
     ap.add_argument("--repeat", type=int, default=1, help="repeat the pool runs (1 and 2 workers, alternating)")
+    ap.add_argument("--abba", type=int, default=0, metavar="BLOCKS",
+                    help="also measure scaling on BLOCKS blocks of the logs, 1 and 2 workers in A-B-B-A order")
     args = ap.parse_args()
 
     print(f"machine: {os.cpu_count()} CPUs, load average {load()} (1/5/15 min)")
@@ -278,6 +308,11 @@ def main() -> None:
     print(f"floor: analyze(open_log(log)) in-process: {ref * 1e3:.0f} ms per log, {ref_cpu * 1e3:.0f} ms CPU "
           f"(mean of {len(logs[::args.ref_every])} logs; load {load()})")
 
+    if args.abba:
+        t1, t2 = scaling_abba(logs, args.abba)
+        per = [a / b for a, b in zip(t1, t2)]
+        print(f"scaling 1 -> 2 pool workers, A-B-B-A over {args.abba} blocks: {sum(t1) / sum(t2):.2f}x "
+              f"(blocks {min(per):.2f}x .. {max(per):.2f}x)")
     ratios = paired_overhead_pool(logs, args.pairs_every)
     q = statistics.quantiles(ratios, n=4)
     print(f"paired per-log overhead in a pool worker (the default path: work unit vs floor on the same log, "
@@ -289,6 +324,8 @@ def main() -> None:
           f"line one after the other vs floor; {len(ratios)} pairs): median {100 * statistics.median(ratios):+.1f} % "
           f"(quartiles {100 * q[0]:+.1f} % .. {100 * q[2]:+.1f} %)")
 
+    if args.skip_runs:
+        return
     runs = []
     if not args.skip_inprocess:
         runs.append(fleet_run(logs_dir, "inprocess", jobs=1))
