@@ -1,6 +1,7 @@
 """Twin-experiment suite of ``carsway diagnose``: hidden mechanisms, blind diagnoses, the score table.
 
     .venv/bin/python benchmarks/twin_suite.py [--cases 104] [--out twin-results.csv] [--resume]
+    .venv/bin/python benchmarks/twin_suite.py --out b.csv --reverse --others a.csv   # a second process
 
 Every case is a truth vehicle (carsway.diagnose.twin.make_case: nothing hidden, a mis-set parameter,
 one catalogue mechanism with random parameters, two at once, or a change outside the catalogue),
@@ -67,15 +68,27 @@ def case_list(n: int, kinds=None) -> list[tuple[str, int, object]]:
     return out if only is None else [c for c in out if c[0] in only or c[2] in only]
 
 
-def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=None) -> pd.DataFrame:
+def _done(paths) -> set:
+    return {c for q in paths if q.exists() for c in pd.read_csv(q, keep_default_na=False, na_values=[""])["case"]}
+
+
+def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=None, reverse: bool = False,
+        others=()) -> pd.DataFrame:
     base = twin_baseline("original")
-    done = set(pd.read_csv(out, keep_default_na=False, na_values=[""])["case"]) if resume and out.exists() else set()
+    done = _done([out] if resume else []) | _done(others)
     todo = [c for c in case_list(n_cases, only) if f"{c[0]}-{c[1]}" not in done]
+    if reverse:  # a second process working from the other end (with --others naming the first's CSV)
+        todo = todo[::-1]
     prof = plateau_profile(SPEEDS_KMH, HOLD_S)
     config = DiagnoseConfig()
     rng = np.random.default_rng(0)
     for b in range(0, len(todo), BATCH):
         batch = todo[b:b + BATCH]
+        if others:  # skip what a process working from the other end has finished meanwhile
+            finished = _done(others)
+            batch = [c for c in batch if f"{c[0]}-{c[1]}" not in finished]
+            if not batch:
+                break
         cases = [make_case(k, s, base, which=w) for k, s, w in batch]
         # one track per batch: every case of the batch gets the batch's level and slope
         level, slope = float(np.exp(rng.uniform(np.log(0.6), np.log(1.8)))), float(rng.uniform(-0.3, 0.3))
@@ -108,8 +121,15 @@ def main() -> None:
     ap.add_argument("--table", action="store_true", help="print the table of an existing CSV only")
     ap.add_argument("--save", type=Path, help="also keep every recording as <case>.npz in this folder")
     ap.add_argument("--only", nargs="*", help="run only these kinds or mechanisms (e.g. null yaw_damper_unloading)")
+    ap.add_argument("--reverse", action="store_true", help="run the remaining cases from the last one backwards")
+    ap.add_argument("--others", nargs="*", type=Path, default=[],
+                    help="CSVs of other processes running the same suite: their cases are skipped")
     a = ap.parse_args()
-    df = pd.read_csv(a.out, keep_default_na=False, na_values=[""]) if a.table else run(a.cases, a.out, a.resume, a.save, a.only)
+    if a.table:
+        df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in [a.out, *a.others]
+                        if q.exists()]).drop_duplicates("case")
+    else:
+        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others)
     tab = score_table(df.to_dict("records"))
     print()
     print(tab.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
