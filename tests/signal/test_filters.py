@@ -35,8 +35,8 @@ def test_zero_phase_bandpass_matches_sosfiltfilt_in_the_interior():
     y = bandpass_zero_phase(x, fs, band)
     inner = slice(2 * pad, -2 * pad)
     assert np.max(np.abs(y[inner] - ref[inner])) < 1e-6 * np.std(x)
-    # near the ends the edge handling differs, at the per-cent level of the signal at most
-    assert np.max(np.abs(y - ref)) < 0.05 * np.std(x)
+    # near the ends the edge handling differs, at the per-mille level of the signal (measured 1.1e-3)
+    assert np.max(np.abs(y - ref)) < 0.005 * np.std(x)
 
 
 def test_zero_phase_bandpass_passes_a_tone_and_keeps_gaps():
