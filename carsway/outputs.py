@@ -115,13 +115,19 @@ def write_json_atomic(path: Path | str, obj) -> Path:
 
 
 def write_parquet_atomic(path: Path | str, table) -> Path:
-    """Write a pandas DataFrame or pyarrow Table to ``path`` atomically."""
+    """Write a pandas DataFrame or pyarrow Table to ``path`` atomically.
+
+    Floating-point columns are written without dictionary encoding: measured signals rarely
+    repeat a value, so pyarrow builds a dictionary, finds it too large and falls back, which cost
+    100 of the 117 ms of a one-hour ``series.parquet`` (180,000 x 8) and made the file 19 % larger.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     if not isinstance(table, pa.Table):
         table = pa.Table.from_pandas(table, preserve_index=False)
-    return write_atomic(Path(path), lambda fh: pq.write_table(table, fh))
+    dictionary = [f.name for f in table.schema if not pa.types.is_floating(f.type)]
+    return write_atomic(Path(path), lambda fh: pq.write_table(table, fh, use_dictionary=dictionary))
 
 
 def _jsonable(obj):

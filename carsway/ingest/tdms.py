@@ -30,12 +30,15 @@ npTDMS is an optional dependency (``pip install carsway[tdms]``).
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-import nptdms  # noqa: F401  (optional dependency: ImportError keeps the reader unregistered)
+if importlib.util.find_spec("nptdms") is None:  # optional dependency: ImportError keeps the reader unregistered
+    raise ImportError("nptdms is not installed")
+# nptdms itself is imported by the reader when a TDMS file is read
 
 from carsway.errors import IngestError
 from carsway.ingest.columns import _is_time_name, normalise_unit, tokens
