@@ -29,6 +29,12 @@ class StreamDecimator:
 
     Results do not depend on how the log is cut into blocks (the same products, state carried).
 
+    Only the kept outputs are computed, in polyphase form: output ``k`` is
+    ``sum_p sum_j x[(k + p) q + j] h_r[p q + j]`` for the reversed taps ``h_r`` cut into rows of
+    ``q`` (Crochiere & Rabiner, Multirate Digital Signal Processing, 1983, sec. 3.3; Oppenheim &
+    Schafer, Discrete-Time Signal Processing, 3rd ed., sec. 4.7.5), i.e. one matrix product per
+    block.
+
     Parameters
     ----------
     fs_hz : float
