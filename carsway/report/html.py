@@ -12,7 +12,6 @@ import html
 import io
 import math
 import re
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,31 +67,36 @@ def envelope(t, x, n_bins: int = 2000) -> tuple[np.ndarray, np.ndarray]:
     A line of 180,000 points (one hour at 50 Hz) costs matplotlib 1.5 s to draw and looks the same
     as the band between each pixel column's extremes: the figures are 1,100 pixels wide, so 2,000
     bins draw the same picture in 0.1 s.  Within a bin the minimum and maximum keep their time
-    order; a bin with no finite sample is NaN (the line breaks at a gap, as it did before).
-    Traces of at most ``4 n_bins`` points are returned unchanged.
+    order; a bin that touches a non-finite sample is NaN (the line breaks at a gap, as it did
+    before).  Traces of at most ``4 n_bins`` points are returned unchanged.
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     if x.size <= 4 * n_bins:
         return t, x
-    edges = np.linspace(0, x.size, n_bins + 1).astype(np.int64)
-    starts = edges[:-1]
-    filled = np.where(np.isfinite(x), x, np.nan)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins
-        lo = np.fmin.reduceat(filled, starts)
-        hi = np.fmax.reduceat(filled, starts)
-    gap = np.add.reduceat(~np.isfinite(filled), starts) > 0
-    # where in the bin each extreme lies, so the pair is drawn in time order
-    i_lo = np.array([a + int(np.nanargmin(filled[a:b])) if np.isfinite(lo[k]) else a
-                     for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))])
-    i_hi = np.array([a + int(np.nanargmax(filled[a:b])) if np.isfinite(hi[k]) else a
-                     for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))])
-    first = np.minimum(i_lo, i_hi)
-    second = np.maximum(i_lo, i_hi)
+    m = -(-x.size // n_bins)  # samples per bin; the last bin is padded
+    n_bins = -(-x.size // m)
+    n = n_bins * m
+    bad = np.ones(n, dtype=bool)
+    bad[:x.size] = ~np.isfinite(x)
+    lo_src = np.full(n, np.inf)
+    lo_src[:x.size] = np.where(bad[:x.size], np.inf, x)
+    hi_src = np.where(np.isinf(lo_src), -np.inf, lo_src)
+    base = np.arange(n_bins) * m
+    i_lo = base + np.argmin(lo_src.reshape(n_bins, m), axis=1)
+    i_hi = base + np.argmax(hi_src.reshape(n_bins, m), axis=1)
+    # a padded bin position beyond the trace only occurs in a bin that is NaN anyway
+    first = np.minimum(np.minimum(i_lo, i_hi), x.size - 1)
+    second = np.minimum(np.maximum(i_lo, i_hi), x.size - 1)
     tt = np.column_stack((t[first], t[second])).ravel()
     xx = np.column_stack((x[first], x[second])).ravel()
-    xx[np.repeat(gap, 2)] = np.nan  # a bin that touches a gap breaks the line
+    gap = bad.reshape(n_bins, m)
+    gap_bin = gap.any(axis=1)
+    # the padding of the last bin is not a gap
+    pad = n - x.size
+    if pad:
+        gap_bin[-1] = bool(gap[-1, : m - pad].any())
+    xx[np.repeat(gap_bin, 2)] = np.nan
     return tt, xx
 
 
