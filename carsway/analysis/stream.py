@@ -93,8 +93,6 @@ class StreamDecimator:
             first = start + self.q * np.arange(n_out)
             out[count[first + n_taps] - count[first] > 0] = np.nan
             self._hist_bad = bad_buf[len(bad_buf) - (n_taps - 1):].copy()
-        else:
-            self._hist_bad[:] = False
         self._hist = buf[len(buf) - (n_taps - 1):].copy()  # a copy: keeps no full-rate block alive
         self._phase = (self._phase + len(x)) % self.q
         return out

@@ -112,14 +112,12 @@ _COSINE_WINDOWS: dict[str, tuple[float, ...]] = {
 def _window_cached(name: str, n: int) -> np.ndarray:
     # periodic: the symmetric window of n + 1 points without its last one (scipy's fftbins=True);
     # NumPy here rather than scipy.signal.get_window, whose import costs 0.8 s (equal to 1e-15: tests)
-    if n == 1:  # scipy's convention for a one-point window
-        w = np.ones(1)
-        w.setflags(write=False)
-        return w
     phase = 2.0 * np.pi * np.arange(n) / n
     w = np.zeros(n)
     for k, a in enumerate(_COSINE_WINDOWS[name]):
         w += (-1) ** k * a * np.cos(k * phase)
+    if n == 1:  # scipy's convention for a one-point window
+        w = np.ones(1)
     w.setflags(write=False)
     return w
 

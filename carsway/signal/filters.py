@@ -67,12 +67,16 @@ def butter_bandpass_gain(f_hz, band_hz, fs_hz: float, order: int = DEFAULT_ORDER
     suite checks it against ``scipy.signal.sosfreqz`` of that design.
     """
     fs, lo, hi = _check_bandpass(band_hz, fs_hz, order)
-    f = np.asarray(f_hz, dtype=float)
+    return _gain(np.asarray(f_hz, dtype=float), lo, hi, fs, int(order))
+
+
+def _gain(f: np.ndarray, lo: float, hi: float, fs: float, order: int) -> np.ndarray:
+    """:func:`butter_bandpass_gain` without the checks (the band already validated)."""
     w = 2.0 * fs * np.tan(np.pi * np.clip(f, 0.0, 0.5 * fs) / fs)
     w_lo, w_hi = 2.0 * fs * np.tan(np.pi * lo / fs), 2.0 * fs * np.tan(np.pi * hi / fs)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         x = (w * w - w_lo * w_hi) / (w * (w_hi - w_lo))
-        g = 1.0 / (1.0 + x ** (2 * int(order)))
+        g = 1.0 / (1.0 + x ** (2 * order))
     return np.where(np.isfinite(x), g, 0.0)  # 0 Hz and fs/2 are stopband
 
 
@@ -117,7 +121,7 @@ def _zero_phase_run(x: np.ndarray, fs: float, band: tuple[float, float], order: 
         xp[:h] *= ramp
         xp[-h:] *= ramp[::-1]
     nfft = fast_fft_length(xp.size + p)  # p zeros after the run: no wrap-around into the data
-    g = butter_bandpass_gain(np.fft.rfftfreq(nfft, 1.0 / fs), band, fs, order)
+    g = _gain(np.fft.rfftfreq(nfft, 1.0 / fs), band[0], band[1], fs, order)
     y = np.fft.irfft(np.fft.rfft(xp, nfft) * g, nfft)
     return y[p:p + n]
 
