@@ -37,7 +37,7 @@ from carsway.diagnose.twin import (
     twin_baseline,
 )
 
-SPEEDS_KMH = (100, 130, 160, 185, 200)
+SPEEDS_KMH = (100, 140, 160, 185, 200)
 HOLD_S = 90.0
 BATCH = 8
 COLUMNS = ["case", "kind", "truth", "outcome", "named", "confidence", "right", "wrong_name", "mis_set_found",

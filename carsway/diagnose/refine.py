@@ -45,6 +45,7 @@ from carsway.diagnose.fit import FitResult
 from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, start_theta
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
+from carsway.diagnose.trackfit import profile_track
 from carsway.diagnose.verdict import decide
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
@@ -117,8 +118,14 @@ def _design(specs, centre: dict, cross: bool = False) -> list[dict]:
     return pts
 
 
-def _chi2(rec, feats, stable, th, config, mask, bins=None):
-    """chi^2 of the band levels plus the amplitude contrasts (residuals.amplitude_contrast) on ``mask``."""
+def _chi2(rec, feats, stable, th, config, mask, bins=None, profile=True):
+    """chi^2 of the band levels plus the amplitude contrasts (residuals.amplitude_contrast) on ``mask``.
+
+    With ``profile`` the track level and slope are first fitted on all of ``mask``
+    (:func:`carsway.diagnose.trackfit.profile_track`), also when ``bins`` selects a part of it.
+    """
+    if profile:
+        feats, th = profile_track(rec, feats, th, config, mask)
     rm = residual_map(rec, feats, config.floor_db, config.significance, stable=stable,
                       noise_psd=noise_vector(th, rec.channels))
     z = np.where(rm.valid, rm.z, 0.0)
@@ -277,7 +284,11 @@ def _line_vertices(sim, rec, config, mask, res, lines) -> dict:
 def _final_rows(sim, rec, config, mask, items) -> list[tuple]:
     """Simulate ``(structure, theta)`` items at the finals' length: rows (structure, theta, chi2, n, map, features, stable)."""
     ff = sim.features_many(items, segment_s=config.sim_segment_s)
-    return [(st, th) + _chi2(rec, fs, stab, th, config, mask) + (fs, stab) for (st, th), (fs, stab) in zip(items, ff)]
+    rows = []
+    for (st, th), (fs, stab) in zip(items, ff):
+        fs, th = profile_track(rec, fs, th, config, mask)
+        rows.append((st, th) + _chi2(rec, fs, stab, th, config, mask, profile=False) + (fs, stab))
+    return rows
 
 
 def _changes_track(c) -> bool:
@@ -452,8 +463,7 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         ca, cb = veh[0], veh[1]
         st = Structure(mechanisms=ca.structure.mechanisms + cb.structure.mechanisms, retune=ca.structure.retune)
         th = {**ca.theta, **{k: v for k, v in cb.theta.items() if k.startswith(cb.structure.key + ".")}}
-        fs, stab = sim.features_many([(st, th)], segment_s=config.sim_segment_s)[0]
-        chi2, n, rm = _chi2(rec, fs, stab, th, config, mask)
+        st, th, chi2, n, rm, fs, stab = _final_rows(sim, rec, config, mask, [(st, th)])[0]
         k = len(_mech_specs(st, params, rec.channels)) + 1
         sim_pairs.append(_fit_result(st, th, {**ca.sd, **cb.sd}, chi2, n, k, float("nan"), rm, fs, stab, mask,
                                      "pair of the two best, simulated"))
