@@ -15,6 +15,7 @@ printed at the end (also with ``--table`` alone).
 from __future__ import annotations
 
 import argparse
+import subprocess
 import time
 from pathlib import Path
 
@@ -42,7 +43,23 @@ HOLD_S = 90.0
 BATCH = 8
 COLUMNS = ["case", "kind", "truth", "outcome", "named", "confidence", "right", "wrong_name", "mis_set_found",
            "parameter_error", "misfit_before_db", "misfit_after_db", "misfit_ratio", "time_s", "recording_sim_s",
-           "truth_values", "named_values"]
+           "truth_values", "named_values", "code"]
+
+
+def code_version() -> str:
+    """The commit of the carsway that runs (``+dirty`` with uncommitted changes), so that rows of a CSV
+    written by several versions can be told apart; ``unknown`` outside a git checkout."""
+    import carsway
+
+    where = Path(carsway.__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "-C", str(where), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--", "."], capture_output=True,
+                               text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + ("+dirty" if dirty else "")
 
 
 def case_list(n: int, kinds=None) -> list[tuple[str, int, object]]:
@@ -82,6 +99,7 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
     prof = plateau_profile(SPEEDS_KMH, HOLD_S)
     config = DiagnoseConfig()
     rng = np.random.default_rng(0)
+    code = code_version()
     for b in range(0, len(todo), BATCH):
         batch = todo[b:b + BATCH]
         if others:  # skip what a process working from the other end has finished meanwhile
@@ -107,6 +125,7 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
             row["truth_values"] = str({k: round(v, 6) if isinstance(v, float) else v for k, v in c["truth"].values.items()})
             row["named_values"] = str([{k: round(v, 6) for k, v in n["parameters"].items()} for n in diag.named])
             row["recording_sim_s"] = t_sim / len(cases)
+            row["code"] = code
             pd.DataFrame([row]).reindex(columns=COLUMNS).to_csv(out, mode="a", header=not out.exists(), index=False)
             print(f"{row['case']:>16}  truth {row['truth']:<45} -> {row['outcome']:<15} {row['named']:<30} "
                   f"({row['confidence']}, {row['time_s']:.0f} s)", flush=True)
@@ -124,10 +143,14 @@ def main() -> None:
     ap.add_argument("--reverse", action="store_true", help="run the remaining cases from the last one backwards")
     ap.add_argument("--others", nargs="*", type=Path, default=[],
                     help="CSVs of other processes running the same suite: their cases are skipped")
+    ap.add_argument("--code", nargs="*", help="with --table: only the rows of these code versions (the CSV's "
+                    "code column)")
     a = ap.parse_args()
     if a.table:
         df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in [a.out, *a.others]
                         if q.exists()]).drop_duplicates("case")
+        if a.code:
+            df = df[df["code"].astype(str).isin(a.code)]
     else:
         df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others)
     tab = score_table(df.to_dict("records"))
