@@ -9,14 +9,19 @@ simulated along a speed profile with plateaus at 100-200 km/h on a track whose l
 from the assumed spectrum, with sensor noise and GPS jitter.  The diagnosis gets the scrubbed
 recording and the baseline vehicle file only.  Cases are simulated in batches sharing one track; rows
 are appended to the CSV as they finish (``--resume`` skips the cases already there), and the table is
-printed at the end (also with ``--table`` alone).
+printed at the end (also with ``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs
+are stored, and ``--rescore DIR`` scores them again under the current verdict rules in seconds (a change
+of carsway/diagnose/verdict.py needs no new simulation; any other change does).
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
+import pickle
 import subprocess
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -89,8 +94,34 @@ def _done(paths) -> set:
     return {c for q in paths if q.exists() for c in pd.read_csv(q, keep_default_na=False, na_values=[""])["case"]}
 
 
+def keep_diagnosis(folder: Path, truth, diag) -> None:
+    """Store what the verdict was made from (``Diagnosis.decision``), for ``--rescore``, as <case>.pkl.gz."""
+    small = replace(diag, vehicle=None, improved=None, recording=None)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{truth.case}.pkl.gz.part"
+    with gzip.open(tmp, "wb") as fh:
+        pickle.dump({"truth": truth, "diagnosis": small}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    tmp.replace(folder / f"{truth.case}.pkl.gz")
+
+
+def rescore(folder: Path) -> pd.DataFrame:
+    """Rows of the stored diagnoses of ``folder`` with the verdict made again by the current rules."""
+    base = twin_baseline("original")
+    rows = []
+    for q in sorted(folder.glob("*.pkl.gz")):
+        with gzip.open(q, "rb") as fh:
+            kept = pickle.load(fh)  # our own files (keep_diagnosis); never point this at files of others
+        diag = kept["diagnosis"].redecided(base)
+        row = score(kept["truth"], diag)
+        row["code"] = code_version() + " (re-decided)"
+        rows.append(row)
+    if not rows:
+        raise SystemExit(f"twin_suite: no stored diagnosis (*.pkl.gz) in {folder}; run the suite with --keep first")
+    return pd.DataFrame(rows).reindex(columns=COLUMNS)
+
+
 def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=None, reverse: bool = False,
-        others=()) -> pd.DataFrame:
+        others=(), keep: Path | None = None) -> pd.DataFrame:
     base = twin_baseline("original")
     done = _done([out] if resume else []) | _done(others)
     todo = [c for c in case_list(n_cases, only) if f"{c[0]}-{c[1]}" not in done]
@@ -121,6 +152,8 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
                 save.mkdir(parents=True, exist_ok=True)
                 save_recording_npz(rec, save / f"{c['truth'].case}.npz")
             diag = run_case(rec, base, config)
+            if keep is not None:
+                keep_diagnosis(keep, c["truth"], diag)
             row = score(c["truth"], diag)
             row["truth_values"] = str({k: round(v, 6) if isinstance(v, float) else v for k, v in c["truth"].values.items()})
             row["named_values"] = str([{k: round(v, 6) for k, v in n["parameters"].items()} for n in diag.named])
@@ -143,16 +176,21 @@ def main() -> None:
     ap.add_argument("--reverse", action="store_true", help="run the remaining cases from the last one backwards")
     ap.add_argument("--others", nargs="*", type=Path, default=[],
                     help="CSVs of other processes running the same suite: their cases are skipped")
+    ap.add_argument("--keep", type=Path, help="also store every diagnosis' decision inputs as <case>.pkl.gz here")
+    ap.add_argument("--rescore", type=Path, help="the table of the diagnoses stored with --keep in this folder, "
+                    "their verdicts made again by the current rules (no simulation)")
     ap.add_argument("--code", nargs="*", help="with --table: only the rows of these code versions (the CSV's "
                     "code column)")
     a = ap.parse_args()
-    if a.table:
+    if a.rescore:
+        df = rescore(a.rescore)
+    elif a.table:
         df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in [a.out, *a.others]
                         if q.exists()]).drop_duplicates("case")
         if a.code:
             df = df[df["code"].astype(str).isin(a.code)]
     else:
-        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others)
+        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others, a.keep)
     tab = score_table(df.to_dict("records"))
     print()
     print(tab.to_string(index=False, float_format=lambda x: f"{x:.2f}"))

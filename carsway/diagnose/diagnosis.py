@@ -40,11 +40,10 @@ from carsway.diagnose.fit import FitResult, evaluate, fit
 from carsway.diagnose.predict import CorrectedPredictor, SpectralPredictor, Structure, mechanism_theta, retuned_params
 from carsway.diagnose.refine import simulate_and_refine
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
-from carsway.diagnose.residuals import ResidualMap
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
 from carsway.diagnose.verdict import Verdict, decide, within_noise
-from carsway.errors import CarswayError, DataQualityWarning, ParameterError
+from carsway.errors import CarswayError
 from carsway.model.param_files import load_vehicle
 from carsway.model.params import VehicleParams
 from carsway.recording import Recording
@@ -82,6 +81,10 @@ class Diagnosis:
     timings: dict = field(default_factory=dict)
     oma: dict = field(default_factory=dict)
     partial: bool = False
+    #: What the verdict rules were applied to (baseline, re-tuned baseline, candidates, pairs, mis-set
+    #: parameters, titles): ``verdict.decide(**decision, params=vehicle)`` makes the verdict again, so
+    #: that a change of the rules can be scored on stored diagnoses without simulating anew.
+    decision: dict = field(default_factory=dict)
 
     @property
     def outcome(self) -> str:
@@ -99,6 +102,21 @@ class Diagnosis:
     @property
     def misfit_after_db(self) -> float:
         return self.final.misfit_db if self.final is not None else float("nan")
+
+    def redecided(self, vehicle: VehicleParams | None = None) -> "Diagnosis":
+        """The diagnosis with its verdict made again by the current rules from :attr:`decision`.
+
+        Only the verdict, the final structure and the named mechanisms change (the improved vehicle file
+        and the report are not rebuilt): for scoring a change of :mod:`carsway.diagnose.verdict` on
+        stored diagnoses (``benchmarks/twin_suite.py --rescore``).  ``vehicle``: the baseline, for a
+        diagnosis stored without it.
+        """
+        params = vehicle if vehicle is not None else self.vehicle
+        if not self.decision:
+            return self
+        v = decide(**self.decision, params=params)
+        final = v.best if v.best is not None else self.before
+        return replace(self, vehicle=params, verdict=v, final=final, named=tuple(_named(final, v, params)))
 
     def to_pandas(self):
         import pandas as pd
@@ -331,6 +349,8 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         timings["candidates"] = time.perf_counter() - t
     titles = {m.key: m.title for m in catalogue(layout.channels)}
     verdict = decide(nuis, retuned, cands, pairs, mis, titles, params=params)
+    decision = {"baseline": nuis, "retuned": retuned, "candidates": tuple(cands), "pairs": tuple(pairs),
+                "mis_set": tuple(mis), "titles": titles}
     before, final = nuis, (verdict.best if verdict.best is not None else ref)
     sim_cands, sim_pairs = [], []
     # --- 4: simulation (refinement and the decision) ---------------------------------------------------------
@@ -340,7 +360,7 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         res = simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, cands, pairs, titles,
                                   notes, sim=sim, sig=col0.signature)
         if res is not None:
-            verdict, before, final, sim_cands, sim_pairs = res
+            verdict, before, final, sim_cands, sim_pairs, decision = res
         timings["simulation"] = time.perf_counter() - t
     elif use_sim:
         before = final = nuis
@@ -355,7 +375,8 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
                      candidates=tuple(cands), pairs=tuple(pairs), simulated=tuple(sim_cands) + tuple(sim_pairs),
                      final=final, before=before, collapse=col0,
                      sensitivity=sens, improved=improved, named=tuple(named), notes=tuple(notes),
-                     skipped_channels=layout.skipped, sensors=layout.sensors, timings=timings, oma=oma)
+                     skipped_channels=layout.skipped, sensors=layout.sensors, timings=timings, oma=oma,
+                     decision=decision)
 
 
 def _oma(rec, config, spec_pred, theta, notes) -> dict:

@@ -331,7 +331,11 @@ def _sensor_side(c) -> bool:
 
 def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, cands, pairs, titles, notes,
                         sim: SimulationPredictor | None = None, sig: dict | None = None):
-    """Fit the chosen candidates by simulation and decide; returns (verdict, before, final) or None."""
+    """Fit the chosen candidates by simulation and decide.
+
+    Returns ``(verdict, before, final, candidates, pairs, decision)`` or None without the simulation;
+    ``decision`` holds what :func:`carsway.diagnose.verdict.decide` was given (``Diagnosis.decision``).
+    """
     if not simulation_available():
         notes.append("the time simulation is not available; the verdict rests on the spectral model alone")
         return None
@@ -467,6 +471,8 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         k = len(_mech_specs(st, params, rec.channels)) + 1
         sim_pairs.append(_fit_result(st, th, {**ca.sd, **cb.sd}, chi2, n, k, float("nan"), rm, fs, stab, mask,
                                      "pair of the two best, simulated"))
+    decision = {"baseline": before, "retuned": retuned, "candidates": tuple(sim_cands), "pairs": tuple(sim_pairs),
+                "mis_set": tuple(verdict.mis_set), "titles": dict(titles)}
     v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params)
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
@@ -476,4 +482,4 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
     notes.append(f"time simulation: {sim.member_seconds + dsim.member_seconds:.0f} s simulated "
                  f"({dsim.n_evals} scan/design variants in {len(design_bins)} speed bins, {sim.n_evals} models "
                  f"in {len(sim.bins)} speed bins)")
-    return v, before, final, sim_cands, sim_pairs
+    return v, before, final, sim_cands, sim_pairs, decision

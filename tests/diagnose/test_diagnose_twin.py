@@ -34,6 +34,9 @@ def test_null_recording_nothing_is_missing():
     d = diagnose(load_twin("twin-null"), DATA / "baseline.toml")
     assert d.outcome == "nothing_missing", d.headline
     assert d.named == () and not d.partial
+    # the verdict can be made again from what it was made of (twin_suite.py --rescore)
+    again = d.redecided()
+    assert again.outcome == d.outcome and again.headline == d.headline and again.named == ()
 
 
 @pytest.mark.slow

@@ -92,3 +92,20 @@ def test_a_mechanism_that_only_re_sets_file_parameters_is_reported_as_mis_set():
     unl.theta = {"yaw_damper_unloading.unloading_velocity_mps": 0.003, "yaw_damper_unloading.c2_ratio": 0.1}
     v = decide(base, None, [unl], params=params)
     assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading",)
+
+
+def test_a_pair_without_a_held_out_score_is_named_with_low_confidence_only():
+    # rule 6: the best single does not explain, the pair does; without a held-out score (the simulation's
+    # pair: the singles' values combined) it is named, but not confidently
+    from carsway.diagnose.catalogue import BumpStop
+
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    single = _fit((YawDamperUnloading(),), 2.5 * loud.n_valid, 4, 2.5, loud)
+    pair = _fit((YawDamperUnloading(), BumpStop()), quiet.n_valid, 6, float("nan"), quiet)
+    v = decide(base, None, [single], [pair])
+    assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading", "bump_stop")
+    assert v.confidence == "low" and any("held-out" in r for r in v.reasons)
+    # a pair with a held-out score better than the single's is named with moderate confidence
+    scored = _fit((YawDamperUnloading(), BumpStop()), quiet.n_valid, 6, 1.0, quiet)
+    assert decide(base, None, [single], [scored]).confidence == "moderate"
