@@ -100,7 +100,7 @@ def keep_diagnosis(folder: Path, truth, diag) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     tmp = folder / f".{truth.case}.pkl.gz.part"
     with gzip.open(tmp, "wb") as fh:
-        pickle.dump({"truth": truth, "diagnosis": small}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.dump({"truth": replace(truth, params=None), "diagnosis": small}, fh, protocol=pickle.HIGHEST_PROTOCOL)
     tmp.replace(folder / f"{truth.case}.pkl.gz")
 
 
