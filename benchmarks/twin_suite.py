@@ -96,7 +96,8 @@ def _done(paths) -> set:
 
 def keep_diagnosis(folder: Path, truth, diag) -> None:
     """Store what the verdict was made from (``Diagnosis.decision``), for ``--rescore``, as <case>.pkl.gz."""
-    small = replace(diag, vehicle=None, improved=None, recording=None)
+    rec = None if diag.recording is None else replace(diag.recording, series=(), windows=pd.DataFrame())
+    small = replace(diag, vehicle=None, improved=None, recording=rec)
     folder.mkdir(parents=True, exist_ok=True)
     tmp = folder / f".{truth.case}.pkl.gz.part"
     with gzip.open(tmp, "wb") as fh:
