@@ -36,7 +36,7 @@ from carsway.diagnose.catalogue import catalogue
 from carsway.diagnose.collapse import CollapseResult, describe
 from carsway.diagnose.config import DiagnoseConfig
 from carsway.diagnose.features import FeatureSet, recording_features
-from carsway.diagnose.fit import FitResult, evaluate, fit
+from carsway.diagnose.fit import FitResult, evaluate, fit, recounted
 from carsway.diagnose.predict import CorrectedPredictor, SpectralPredictor, Structure, mechanism_theta, retuned_params
 from carsway.diagnose.refine import simulate_and_refine
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
@@ -114,7 +114,14 @@ class Diagnosis:
         params = vehicle if vehicle is not None else self.vehicle
         if not self.decision:
             return self
-        v = decide(**self.decision, params=params)
+        chans = self.recording.channels if self.recording is not None else ()
+        dec = dict(self.decision)
+        if chans:  # with the current parameter count (fit.model_parameters)
+            for key in ("baseline", "retuned"):
+                dec[key] = dec[key] if dec[key] is None else recounted(dec[key], params, chans)
+            for key in ("candidates", "pairs"):
+                dec[key] = tuple(recounted(f, params, chans) for f in dec[key])
+        v = decide(**dec, params=params)
         final = v.best if v.best is not None else self.before
         return replace(self, vehicle=params, verdict=v, final=final, named=tuple(_named(final, v, params)))
 

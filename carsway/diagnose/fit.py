@@ -20,7 +20,7 @@ reflective) on log-transformed positive parameters.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -75,6 +75,26 @@ class FitResult:
                 "bic": self.bic, "cv_chi2_per_cell": self.cv, "lsd_db": self.lsd_db, "misfit_db": self.misfit_db,
                 "converged": self.converged,
                 "backend": self.backend, "theta": self.theta, "sd": self.sd, "message": self.message}
+
+
+def model_parameters(structure: Structure, params, channels) -> int:
+    """BIC's ``k`` of a structure: every parameter estimated from the recording, whichever stage fitted it.
+
+    The nuisance (track level and slope, a noise floor per channel) and the re-tuned file parameters are
+    fitted first and kept by the later fits; counting only what a later fit moves would penalise a
+    candidate less than the baseline whose nuisance it inherits (it did, by ``3 ln n`` = 17 on the twin
+    suite's 336 cells, and the suite's null-1000 got its "bump stop" mostly from that).  Schwarz (1978,
+    Ann. Stat. 6:461): ``k`` is the dimension of the model.
+    """
+    return len(parameter_specs(structure, params, channels))
+
+
+def recounted(fr: "FitResult", params, channels) -> "FitResult":
+    """``fr`` with ``n_params`` and ``bic`` by :func:`model_parameters` (for diagnoses stored before it)."""
+    k = model_parameters(fr.structure, params, channels)
+    if k == fr.n_params:
+        return fr
+    return replace(fr, n_params=k, bic=fr.chi2 + k * np.log(max(fr.n_cells, 2)))
 
 
 class Objective:
@@ -191,9 +211,9 @@ def fit(predictor, rec: FeatureSet, structure: Structure, config: DiagnoseConfig
     z = obj.cell_z(rm, mask)
     chi2 = float(np.sum(z**2))
     n = int(mask.sum())
-    k = len(obj.specs)
     sd = _sd(obj, None if jac is None else jac[:n], chi2, n, th)
-    cvs = _cross_validate(obj, u, mask, rec) if (cv and k) else float("nan")
+    cvs = _cross_validate(obj, u, mask, rec) if (cv and len(obj.specs)) else float("nan")
+    k = model_parameters(structure, params, rec.channels)
     lsd = float(np.sqrt(np.mean(np.where(rm.valid, rm.r_db, 0.0)[mask] ** 2))) if n else float("nan")
     return FitResult(structure, th, sd, chi2, n, k, chi2 + k * np.log(max(n, 2)), cvs, lsd, rm, model, stable,
                      ok, msg, getattr(predictor, "backend", "?"), predictor.n_evals - n0, tuple(free),

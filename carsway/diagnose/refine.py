@@ -41,7 +41,7 @@ from dataclasses import replace
 import numpy as np
 
 from carsway.diagnose.catalogue.base import Mechanism, ParamSpec
-from carsway.diagnose.fit import FitResult
+from carsway.diagnose.fit import FitResult, model_parameters
 from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, start_theta
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
@@ -418,7 +418,7 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         lines.append((tc, [], [th], np.array([]), tc.cv, len(final_items), np.array([])))
         final_items.append((tc.structure, th))
     res = _final_rows(sim, rec, config, mask, final_items)
-    k_nuis = 2 + len(rec.channels)
+    k_nuis = model_parameters(Structure(), params, rec.channels)
     st, th, chi2, n, rm, fs, stab = res[0]
     before = _fit_result(st, th, {}, chi2, n, k_nuis, nuis.cv, rm, fs, stab, mask, "baseline, simulated")
     retuned = None
@@ -468,7 +468,7 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         st = Structure(mechanisms=ca.structure.mechanisms + cb.structure.mechanisms, retune=ca.structure.retune)
         th = {**ca.theta, **{k: v for k, v in cb.theta.items() if k.startswith(cb.structure.key + ".")}}
         st, th, chi2, n, rm, fs, stab = _final_rows(sim, rec, config, mask, [(st, th)])[0]
-        k = len(_mech_specs(st, params, rec.channels)) + 1
+        k = model_parameters(st, params, rec.channels)
         sim_pairs.append(_fit_result(st, th, {**ca.sd, **cb.sd}, chi2, n, k, float("nan"), rm, fs, stab, mask,
                                      "pair of the two best, simulated"))
     decision = {"baseline": before, "retuned": retuned, "candidates": tuple(sim_cands), "pairs": tuple(sim_pairs),
