@@ -105,16 +105,54 @@ def keep_diagnosis(folder: Path, truth, diag) -> None:
     tmp.replace(folder / f"{truth.case}.pkl.gz")
 
 
-def rescore(folder: Path) -> pd.DataFrame:
-    """Rows of the stored diagnoses of ``folder`` with the verdict made again by the current rules."""
+def at_floor(diag, floor_db: float):
+    """``diag`` with every fit of its decision re-evaluated at another model-form floor [dB].
+
+    The residual maps, chi^2 (band levels and amplitude contrasts, as refine._chi2) and BIC are
+    recomputed from the stored model and recording features; the fitted values stay those fitted at the
+    run's floor, so this approximates a run at ``floor_db`` (an experiment, not a result).
+    """
+    from carsway.diagnose.predict import noise_vector
+    from carsway.diagnose.residuals import amplitude_contrast, residual_map
+
+    rec, cfg = diag.recording, diag.config
+
+    def again(fr):
+        if fr is None or fr.model is None:
+            return fr
+        mask = fr.residuals.valid
+        rm = residual_map(rec, fr.model, floor_db, cfg.significance, stable=fr.stable,
+                          noise_psd=noise_vector(fr.theta, rec.channels))
+        m = mask & rm.valid
+        zc = amplitude_contrast(rec, fr.model, m, floor_db)
+        have = np.isfinite(zc)
+        chi2 = float(np.sum(rm.z[m] ** 2) + np.sum(zc[have] ** 2))
+        n = int(m.sum() + have.sum())
+        return replace(fr, chi2=chi2, n_cells=n, bic=chi2 + fr.n_params * np.log(max(n, 2)), residuals=rm,
+                       misfit_db=rm.misfit_db(mask))
+
+    dec = dict(diag.decision)
+    for key in ("baseline", "retuned"):
+        dec[key] = again(dec[key])
+    for key in ("candidates", "pairs"):
+        dec[key] = tuple(again(f) for f in dec[key])
+    return replace(diag, decision=dec, before=dec["baseline"])
+
+
+def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
+    """Rows of the stored diagnoses of ``folder`` with the verdict made again by the current rules
+    (optionally with the fits re-evaluated at another model-form floor, :func:`at_floor`)."""
     base = twin_baseline("original")
     rows = []
     for q in sorted(folder.glob("*.pkl.gz")):
         with gzip.open(q, "rb") as fh:
             kept = pickle.load(fh)  # our own files (keep_diagnosis); never point this at files of others
-        diag = kept["diagnosis"].redecided(base)
+        diag = kept["diagnosis"]
+        if floor_db is not None and diag.decision:
+            diag = at_floor(diag, floor_db)
+        diag = diag.redecided(base)
         row = score(kept["truth"], diag)
-        row["code"] = code_version() + " (re-decided)"
+        row["code"] = code_version() + " (re-decided" + ("" if floor_db is None else f", floor {floor_db:g} dB") + ")"
         rows.append(row)
     if not rows:
         raise SystemExit(f"twin_suite: no stored diagnosis (*.pkl.gz) in {folder}; run the suite with --keep first")
@@ -180,11 +218,13 @@ def main() -> None:
     ap.add_argument("--keep", type=Path, help="also store every diagnosis' decision inputs as <case>.pkl.gz here")
     ap.add_argument("--rescore", type=Path, help="the table of the diagnoses stored with --keep in this folder, "
                     "their verdicts made again by the current rules (no simulation)")
+    ap.add_argument("--floor-db", type=float, help="with --rescore: re-evaluate the stored fits at this "
+                    "model-form floor first (an approximation: the values stay those fitted at the run's floor)")
     ap.add_argument("--code", nargs="*", help="with --table: only the rows of these code versions (the CSV's "
                     "code column)")
     a = ap.parse_args()
     if a.rescore:
-        df = rescore(a.rescore)
+        df = rescore(a.rescore, a.floor_db)
     elif a.table:
         df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in [a.out, *a.others]
                         if q.exists()]).drop_duplicates("case")
