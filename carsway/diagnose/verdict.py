@@ -33,6 +33,13 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    combined, without a fit of its own or a held-out score, and gets **low**
    confidence (twin suite: a null recording got "bump stop and yaw-damper
    unloading", moderate, from it).
+7. **In part**: the best single candidate that would be named but does not
+   explain - it removes at least ``PARTIAL_FRACTION`` of the excess chi^2 and
+   leaves at most ``PARTIAL_FINDINGS`` of the findings, but more than rule 2
+   allows - is named as "missing physics, in part: ..." with **low**
+   confidence and the largest remaining finding.  (Twin suite, 2026-12-13:
+   the true damper series stiffness removed 73-75 % of the excess where no
+   wrong candidate removed more than 47 %; the thresholds sit between.)
 
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
@@ -50,6 +57,10 @@ from carsway.errors import ParameterError
 DELTA_BIC_NAME = 10.0
 DELTA_BIC_DISTINCT = 6.0
 EXPLAINED_FRACTION = 0.8
+#: Rule 7 (a partial explanation, low confidence): share of the excess chi^2 removed, and the findings
+#: left as a share of the reference's.
+PARTIAL_FRACTION = 0.6
+PARTIAL_FINDINGS = 0.5
 ALPHA = 0.01
 #: Share of a parameter's range (log range for positive parameters) that counts as "at its edge".
 EDGE_FRACTION = 0.1
@@ -102,6 +113,12 @@ def explains(fr, reference) -> bool:
     left = int(fr.residuals.significant.sum())
     allowed = max(1, int(0.1 * int(reference.residuals.significant.sum())))
     return ex_ref > 0 and excess(fr) <= (1.0 - EXPLAINED_FRACTION) * ex_ref and left <= allowed
+
+
+def removed_share(fr, reference) -> float:
+    """Share of the reference's excess chi^2 that ``fr`` removes (0 when the reference has none)."""
+    ex = excess(reference)
+    return float(max(0.0, 1.0 - excess(fr) / ex)) if ex > 0 else 0.0
 
 
 def at_edge(fr) -> list[str]:
@@ -260,6 +277,19 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
         alt_name = " and ".join(titles.get(k, k) for k in alts)
         return Verdict("mechanism", f"missing physics: either {name} or {alt_name} (these recordings cannot "
                        "tell them apart)", "low", named=keys, alternatives=alts, best=best, reasons=tuple(reasons),
+                       mis_set=tuple(mis_set))
+    part = removed_share(best, ref)
+    left, before_n = int(best.residuals.significant.sum()), int(ref.residuals.significant.sum())
+    if (not expl and d_ref >= DELTA_BIC_NAME and cv_ok and distinct and part >= PARTIAL_FRACTION
+            and left <= PARTIAL_FINDINGS * before_n):
+        # rule 7: the clear best, most of the misfit removed, a residual left - named, in part, with low confidence
+        keys = tuple(m.key for m in best.structure.mechanisms)
+        name = " and ".join(titles.get(k, k) for k in keys)
+        rest = unexplained_headline(best).replace("unexplained residual", "a residual", 1)
+        reasons.append(f"{best.key} removes {100 * part:.0f} % of the excess chi2 and leaves {left} of {before_n} findings: "
+                       "the best explanation, not a complete one")
+        return Verdict("mechanism", f"missing physics, in part: {name} (it removes {100 * part:.0f} % of the misfit "
+                       f"beyond noise; {rest} remains)", "low", named=keys, best=best, reasons=tuple(reasons),
                        mis_set=tuple(mis_set))
     if not expl:
         reasons.append("no candidate explains the residual")

@@ -109,3 +109,37 @@ def test_a_pair_without_a_held_out_score_is_named_with_low_confidence_only():
     # a pair with a held-out score better than the single's is named with moderate confidence
     scored = _fit((YawDamperUnloading(), BumpStop()), quiet.n_valid, 6, 1.0, quiet)
     assert decide(base, None, [single], [scored]).confidence == "moderate"
+
+
+def test_a_clear_best_that_removes_most_of_the_misfit_is_named_in_part_with_low_confidence():
+    # rule 7: the best removes 70 % of the excess chi^2 and leaves a third of the findings - more than
+    # rule 2 allows, so it does not "explain", but it is the clear best: named in part, low confidence
+    from dataclasses import replace
+
+    from carsway.diagnose.catalogue import BumpStop
+    from carsway.diagnose.verdict import PARTIAL_FRACTION, removed_share
+
+    _, quiet = _maps()
+    n = quiet.n_valid
+    cells = np.flatnonzero(quiet.valid.ravel())
+
+    def with_findings(k):
+        m = np.zeros(quiet.valid.size, bool)
+        m[cells[:k]] = True
+        return replace(quiet, significant=m.reshape(quiet.valid.shape))
+
+    loud, partial_map = with_findings(9), with_findings(3)
+    base = _fit((), 3 * n, 6, 3.0, loud)                       # excess 2n
+    best = _fit((YawDamperUnloading(),), n + 0.6 * n, 8, 2.0, partial_map)   # excess 0.6 n: 2/3 removed
+    other = _fit((BumpStop(),), 2.8 * n, 8, 2.9, loud)
+    v = decide(base, None, [best, other])
+    assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading",) and v.confidence == "low"
+    share = removed_share(best, base)
+    assert 0.6 < share < 0.7 and f"{100 * share:.0f} %" in v.headline
+    assert "in part" in v.headline and "remains" in v.headline
+    # removing less than PARTIAL_FRACTION is not enough
+    weak = _fit((YawDamperUnloading(),), n + (1 - PARTIAL_FRACTION + 0.1) * 2 * n, 8, 2.0, partial_map)
+    assert decide(base, None, [weak, other]).outcome == "unexplained"
+    # nor is a best that leaves most findings in place
+    v = decide(base, None, [_fit((YawDamperUnloading(),), 1.6 * n, 8, 2.0, loud), other])
+    assert v.outcome == "unexplained"
