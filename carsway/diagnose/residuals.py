@@ -20,13 +20,17 @@ Noise is never reported as a finding.  A cell is significant when
 
 * it alone exceeds the Bonferroni threshold of the map (``|z| > Phi^-1(1 - 0.025 / n_cells)``), or
 * it belongs to a connected region (same channel; neighbouring bands or speed bins; same sign) of at
-  least two cells with ``|z| > 2.5`` or at least three with ``|z| > 2.0``.
+  least two cells with ``|z| > 3.0`` or at least three with ``|z| > 2.5``.
 
-Under the null hypothesis (independent standard normal z) the expected number of false regions of a
-map of ``n`` cells is about ``2 n P(z > 2.5)^2 x 2`` for pairs and ``6 n P(z > 2)^3 x 2`` for triples
-(each cell has about two neighbours forward, a triple about six shapes; both signs): 0.04 and 0.04 for
-the ~300 cells of a field test, comparable to the 0.025 of the single-cell test.  The map-wide chi^2
-test says whether the baseline fits within noise at all.
+Under the null hypothesis with independent standard normal z the expected number of false regions of
+a map of ``n`` cells would be about ``2 n P(z > 3)^2 x 2`` for pairs and ``6 n P(z > 2.5)^3 x 2`` for
+triples (each cell has about two neighbours forward, a triple about six shapes; both signs): 0.002 and
+0.001 for the ~300 cells of a field test.  The z of neighbouring cells are not independent (adjacent
+bands share spectral leakage, a model-form error is smooth in frequency and speed), and the margin is
+there for that: with the earlier rules (pairs above 2.5, triples above 2.0; 0.04 + 0.04 by the same
+count) the twin suite's simulated null maps had 6 and 9 false findings at a chi^2 per degree of
+freedom of 1.0 (2026-12-13: null-1000, null-1014), and with these none.  The map-wide chi^2 test
+says whether the baseline fits within noise at all.
 """
 
 from __future__ import annotations
@@ -147,7 +151,7 @@ class ResidualMap:
 
 
 #: Cluster rules: (|z| threshold, least number of connected cells).
-CLUSTER_RULES = ((2.5, 2), (2.0, 3))
+CLUSTER_RULES = ((3.0, 2), (2.5, 3))
 
 
 def _in_clusters(mask: np.ndarray, min_size: int) -> np.ndarray:
