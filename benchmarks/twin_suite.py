@@ -140,16 +140,18 @@ def at_floor(diag, floor_db: float):
 
 
 def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
-    """Rows of the stored diagnoses of ``folder`` with the verdict made again by the current rules
-    (optionally with the fits re-evaluated at another model-form floor, :func:`at_floor`)."""
+    """Rows of the stored diagnoses of ``folder`` with the residual maps and the verdict made again by the
+    current rules (:func:`at_floor`, at the run's floor or at ``floor_db``; the fitted values, and the
+    choices the run made from its maps - the speed bins scanned, the candidates simulated - stay)."""
     base = twin_baseline("original")
     rows = []
     for q in sorted(folder.glob("*.pkl.gz")):
         with gzip.open(q, "rb") as fh:
             kept = pickle.load(fh)  # our own files (keep_diagnosis); never point this at files of others
         diag = kept["diagnosis"]
-        if floor_db is not None and diag.decision:
-            diag = at_floor(diag, floor_db)
+        if diag.decision and diag.recording is not None:
+            # the residual maps again by the current rules (significance, clusters), at the run's floor or another
+            diag = at_floor(diag, diag.config.floor_db if floor_db is None else floor_db)
         diag = diag.redecided(base)
         row = score(kept["truth"], diag)
         row["code"] = code_version() + " (re-decided" + ("" if floor_db is None else f", floor {floor_db:g} dB") + ")"
