@@ -116,6 +116,8 @@ class Diagnosis:
             return self
         chans = self.recording.channels if self.recording is not None else ()
         dec = dict(self.decision)
+        if "signature" not in dec and self.collapse is not None:   # stored before rule 8
+            dec["signature"] = self.collapse.signature
         if chans:  # with the current parameter count (fit.model_parameters)
             for key in ("baseline", "retuned"):
                 dec[key] = dec[key] if dec[key] is None else recounted(dec[key], params, chans)
@@ -355,9 +357,9 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         pairs = _fit_pairs(pred, rec, config, mask, ref, cands, top) if config.fit_pairs and not use_sim else []
         timings["candidates"] = time.perf_counter() - t
     titles = {m.key: m.title for m in catalogue(layout.channels)}
-    verdict = decide(nuis, retuned, cands, pairs, mis, titles, params=params)
+    verdict = decide(nuis, retuned, cands, pairs, mis, titles, params=params, signature=col0.signature)
     decision = {"baseline": nuis, "retuned": retuned, "candidates": tuple(cands), "pairs": tuple(pairs),
-                "mis_set": tuple(mis), "titles": titles}
+                "mis_set": tuple(mis), "titles": titles, "signature": col0.signature}
     before, final = nuis, (verdict.best if verdict.best is not None else ref)
     sim_cands, sim_pairs = [], []
     # --- 4: simulation (refinement and the decision) ---------------------------------------------------------

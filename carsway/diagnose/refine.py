@@ -472,8 +472,8 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         sim_pairs.append(_fit_result(st, th, {**ca.sd, **cb.sd}, chi2, n, k, float("nan"), rm, fs, stab, mask,
                                      "pair of the two best, simulated"))
     decision = {"baseline": before, "retuned": retuned, "candidates": tuple(sim_cands), "pairs": tuple(sim_pairs),
-                "mis_set": tuple(verdict.mis_set), "titles": dict(titles)}
-    v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params)
+                "mis_set": tuple(verdict.mis_set), "titles": dict(titles), "signature": sig}
+    v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params, signature=sig)
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
         notes.append(f"the simulation reordered the candidates: the spectral model preferred {spectral_best}")

@@ -40,6 +40,14 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    confidence and the largest remaining finding.  (Twin suite, 2026-12-13:
    the true damper series stiffness removed 73-75 % of the excess where no
    wrong candidate removed more than 47 %; the thresholds sit between.)
+8. **Its own signature**: a named mechanism keeps high or moderate confidence
+   only if the residual shows the signature its catalogue module describes
+   (:meth:`Mechanism.plausibility` of the collapse tests' summary at least
+   ``SIGNATURE_MIN``); otherwise low, and the reason says so.  (Twin suite,
+   2026-12-13: a broken anti-roll bar - outside the catalogue - was fitted
+   within noise by a conicity, confidence high, while its residual sat in
+   the carbody channels alone: conicity plausibility 0.25; the correctly
+   named mechanisms had 0.5-1.0.)
 
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
@@ -57,6 +65,8 @@ from carsway.errors import ParameterError
 DELTA_BIC_NAME = 10.0
 DELTA_BIC_DISTINCT = 6.0
 EXPLAINED_FRACTION = 0.8
+#: Rule 8: least plausibility (Mechanism.plausibility of the collapse signature) for high or moderate confidence.
+SIGNATURE_MIN = 0.4
 #: Rule 7 (a partial explanation, low confidence): share of the excess chi^2 removed, and the findings
 #: left as a share of the reference's.
 PARTIAL_FRACTION = 0.6
@@ -208,12 +218,30 @@ def unexplained_headline(fr) -> str:
     return "unexplained residual: the best candidate does not reach the noise level"
 
 
-def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, params=None) -> Verdict:
+def _signature_checked(v: "Verdict", signature) -> "Verdict":
+    """Rule 8: a mechanism whose signature the residual does not show is named with low confidence only."""
+    if signature is None or v.outcome != "mechanism" or v.best is None or v.confidence == "low":
+        return v
+    weak = [(m.key, m.plausibility(signature)) for m in v.best.structure.mechanisms]
+    weak = [(k, p) for k, p in weak if p < SIGNATURE_MIN]
+    if not weak:
+        return v
+    why = "; ".join(f"{k}: the residual does not show its signature (plausibility {p:.2f} from the collapse "
+                    f"tests, below {SIGNATURE_MIN:g})" for k, p in weak)
+    return replace(v, confidence="low", headline=v.headline + " (the residual lacks its signature)",
+                   reasons=v.reasons + (why,))
+
+
+def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, params=None,
+           signature=None) -> Verdict:
     """Apply the rules of the module docstring to fitted structures (FitResult objects).
 
     ``params`` (the baseline vehicle) enables rule 4; without it a re-set file parameter can be named.
+    ``signature`` (the collapse tests' summary of the baseline's residual,
+    :attr:`carsway.diagnose.collapse.CollapseResult.signature`) enables rule 8.
     """
-    return _edge_checked(_retune_checked(_decide(baseline, retuned, candidates, pairs, mis_set, titles), params))
+    v = _decide(baseline, retuned, candidates, pairs, mis_set, titles)
+    return _signature_checked(_edge_checked(_retune_checked(v, params)), signature)
 
 
 def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) -> Verdict:

@@ -143,3 +143,20 @@ def test_a_clear_best_that_removes_most_of_the_misfit_is_named_in_part_with_low_
     # nor is a best that leaves most findings in place
     v = decide(base, None, [_fit((YawDamperUnloading(),), 1.6 * n, 8, 2.0, loud), other])
     assert v.outcome == "unexplained"
+
+
+def test_a_mechanism_whose_signature_the_residual_lacks_is_named_with_low_confidence():
+    # rule 8: conicity's signature is in the bogie channels; a residual in the carbody channels alone
+    # (the suite's broken anti-roll bar, fitted within noise by a conicity) keeps the name, not the confidence
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 6, 3.0, loud)
+    good = _fit((Conicity(),), quiet.n_valid, 8, 1.0, quiet)
+    other = _fit((YawDamperUnloading(),), 2 * quiet.n_valid, 8, 2.0, loud)
+    carbody_only = {"any": True, "bodies": ["carbody"], "low_band": True, "best_collapse": "none", "amplitude": "flat"}
+    with_bogie = dict(carbody_only, bodies=["bogie", "carbody"], best_collapse="wavelength")
+    assert Conicity().plausibility(carbody_only) < 0.4 <= Conicity().plausibility(with_bogie)
+    v = decide(base, None, [good, other], signature=carbody_only)
+    assert v.named == ("conicity",) and v.confidence == "low" and "signature" in v.headline
+    assert any("signature" in r for r in v.reasons)
+    assert decide(base, None, [good, other], signature=with_bogie).confidence in ("high", "moderate")
+    assert decide(base, None, [good, other]).confidence in ("high", "moderate")   # no signature given: no rule 8
