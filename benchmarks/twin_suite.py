@@ -220,6 +220,7 @@ def main() -> None:
     ap.add_argument("--keep", type=Path, help="also store every diagnosis' decision inputs as <case>.pkl.gz here")
     ap.add_argument("--rescore", type=Path, help="the table of the diagnoses stored with --keep in this folder, "
                     "their verdicts made again by the current rules (no simulation)")
+    ap.add_argument("--rows", type=Path, help="with --rescore: also write the rescored rows to this (new) CSV")
     ap.add_argument("--floor-db", type=float, help="with --rescore: re-evaluate the stored fits at this "
                     "model-form floor first (an approximation: the values stay those fitted at the run's floor)")
     ap.add_argument("--code", nargs="*", help="with --table: only the rows of these code versions (the CSV's "
@@ -227,6 +228,10 @@ def main() -> None:
     a = ap.parse_args()
     if a.rescore:
         df = rescore(a.rescore, a.floor_db)
+        if a.rows is not None:
+            if a.rows.exists():
+                raise SystemExit(f"twin_suite: {a.rows} exists; give a new file for the rescored rows")
+            df.to_csv(a.rows, index=False)
     elif a.table:
         df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in [a.out, *a.others]
                         if q.exists()]).drop_duplicates("case")
