@@ -314,8 +314,8 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
         keys = tuple(m.key for m in best.structure.mechanisms)
         name = " and ".join(titles.get(k, k) for k in keys)
         rest = unexplained_headline(best).replace("unexplained residual", "a residual", 1)
-        reasons.append(f"{best.key} removes {100 * part:.0f} % of the excess chi2 and leaves {left} of {before_n} findings: "
-                       "the best explanation, not a complete one")
+        reasons.append(f"{best.key} removes {100 * part:.0f} % of the excess chi2 and leaves {left} of {before_n} "
+                       "findings: the best explanation, not a complete one")
         return Verdict("mechanism", f"missing physics, in part: {name} (it removes {100 * part:.0f} % of the misfit "
                        f"beyond noise; {rest} remains)", "low", named=keys, best=best, reasons=tuple(reasons),
                        mis_set=tuple(mis_set))
