@@ -112,22 +112,15 @@ def at_floor(diag, floor_db: float):
     recomputed from the stored model and recording features; the fitted values stay those fitted at the
     run's floor, so this approximates a run at ``floor_db`` (an experiment, not a result).
     """
-    from carsway.diagnose.predict import noise_vector
-    from carsway.diagnose.residuals import amplitude_contrast, residual_map
+    from carsway.diagnose.refine import _chi2
 
-    rec, cfg = diag.recording, diag.config
+    rec, cfg = diag.recording, replace(diag.config, floor_db=floor_db)
 
     def again(fr):
         if fr is None or fr.model is None:
             return fr
         mask = fr.residuals.valid
-        rm = residual_map(rec, fr.model, floor_db, cfg.significance, stable=fr.stable,
-                          noise_psd=noise_vector(fr.theta, rec.channels))
-        m = mask & rm.valid
-        zc = amplitude_contrast(rec, fr.model, m, floor_db)
-        have = np.isfinite(zc)
-        chi2 = float(np.sum(rm.z[m] ** 2) + np.sum(zc[have] ** 2))
-        n = int(m.sum() + have.sum())
+        chi2, n, rm = _chi2(rec, fr.model, fr.stable, fr.theta, cfg, mask, profile=False)
         return replace(fr, chi2=chi2, n_cells=n, bic=chi2 + fr.n_params * np.log(max(n, 2)), residuals=rm,
                        misfit_db=rm.misfit_db(mask))
 

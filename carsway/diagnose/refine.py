@@ -447,7 +447,9 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
             sdt = float(np.sqrt(s2 / cl[0])) if np.isfinite(cl[0]) and cl[0] > 0 else float("nan")
             # the curvature ignores the simulation's own scatter: take the larger of it and the spread of the
             # optimum over speed bins resampled with replacement (bootstrap)
-            per_bin = np.array([[_chi2(rec, r[5], r[6], r[1], config, mask, [b])[0] for b in ok_bins] for r in rows])
+            # the rows' features are profiled already (_final_rows)
+            per_bin = np.array([[_chi2(rec, r[5], r[6], r[1], config, mask, [b], profile=False)[0]
+                                 for b in ok_bins] for r in rows])
             sdt = float(np.nanmax([sdt, _bootstrap_sd(_T, _T_PTS, per_bin)]))
             # along the valley each parameter moves by valley_i design steps per unit of t
             for s, e in zip(specs, valley):

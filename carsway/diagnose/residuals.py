@@ -209,7 +209,7 @@ def residual_map(meas: FeatureSet, model: FeatureSet, floor_db: float = 1.0, sig
     valid = reason == ""
     with np.errstate(divide="ignore", invalid="ignore"):
         r = 10.0 * np.log10(lev_m / lev_s)
-        var = DB**2 * (_inv(meas.band_nu) + _inv(model.band_nu)) + floor_db**2
+        var = band_variance_db2(meas.band_nu, model.band_nu, floor_db)
     sigma = np.sqrt(var)
     noise = np.sqrt(np.maximum(var - floor_db**2, 0.0))
     z = np.where(valid, r / sigma, 0.0)
@@ -249,6 +249,12 @@ def amplitude_contrast(meas: FeatureSet, model: FeatureSet, valid: np.ndarray, f
         var = DB**2 * (_inv(nm[:, -1]) + _inv(nm[:, 0]) + _inv(ns[:, -1]) + _inv(ns[:, 0])) + floor_db**2
         z = d / np.sqrt(var)
     return np.where(valid & np.isfinite(z), z, np.nan)
+
+
+def band_variance_db2(meas_nu, model_nu, floor_db: float) -> np.ndarray:
+    """Variance [dB^2] of a band-level residual: ``(10 / ln 10)^2 (1/nu_meas + 1/nu_model) + floor^2``
+    (module docstring; ``nu`` infinite for an exact model)."""
+    return DB**2 * (_inv(meas_nu) + _inv(model_nu)) + floor_db**2
 
 
 def _inv(nu):

@@ -32,9 +32,11 @@ from dataclasses import replace
 import numpy as np
 
 from carsway.diagnose.predict import TRACK_LEVEL, TRACK_SLOPE, noise_vector
-from carsway.diagnose.residuals import DB, _inv
+from carsway.diagnose.residuals import DB, band_variance_db2
+from carsway.diagnose.stochastic import TrackInput
 
-REF_WAVELENGTH_M = 30.0
+#: The model's reference wavelength of the slope (the same number the simulated track was made with).
+REF_WAVELENGTH_M = TrackInput.ref_wavelength_m
 #: The profiled level stays within this factor of the simulated one, the slope within this change.
 MAX_LEVEL_FACTOR = 3.0
 MAX_SLOPE_CHANGE = 0.5
@@ -74,7 +76,7 @@ def profile_track(rec, feats, theta: dict, config, mask) -> tuple:
     level0 = float(theta.get("track.level", 1.0))
     slope0 = float(theta.get("track.slope", 0.0))
     lk = np.broadcast_to(_log_k(rec, rec.band_centres_hz)[:, None, :], lev_m.shape)[use]
-    sig = np.sqrt(DB ** 2 * (_inv(rec.band_nu) + _inv(feats.band_nu)) + config.floor_db ** 2)[use]
+    sig = np.sqrt(band_variance_db2(rec.band_nu, feats.band_nu, config.floor_db))[use]
     ym, ys, yn = lev_m[use], lev_s[use], np.broadcast_to(noise, lev_m.shape)[use]
     # bounds: the nuisance's own range, and the first-order neighbourhood of the simulated values
     lo = np.array([max(np.log(TRACK_LEVEL.lo / level0), -np.log(MAX_LEVEL_FACTOR)),

@@ -119,10 +119,9 @@ def explains(fr, reference) -> bool:
     """
     if within_noise(fr):
         return True
-    ex_ref = excess(reference)
     left = int(fr.residuals.significant.sum())
     allowed = max(1, int(0.1 * int(reference.residuals.significant.sum())))
-    return ex_ref > 0 and excess(fr) <= (1.0 - EXPLAINED_FRACTION) * ex_ref and left <= allowed
+    return removed_share(fr, reference) >= EXPLAINED_FRACTION and left <= allowed
 
 
 def removed_share(fr, reference) -> float:
