@@ -67,8 +67,9 @@ def code_version() -> str:
     return rev + ("+dirty" if dirty else "")
 
 
-def case_list(n: int, kinds=None) -> list[tuple[str, int, object]]:
-    """(kind, seed, which) for ``n`` cases: 15 % null, 15 % parameter, 45 % mechanism, 12 % pair, 13 % outside."""
+def case_list(n: int, kinds=None, seed0: int = 1000) -> list[tuple[str, int, object]]:
+    """(kind, seed, which) for ``n`` cases: 15 % null, 15 % parameter, 45 % mechanism, 12 % pair, 13 % outside;
+    the seeds are ``seed0``, ``seed0 + 1``, ... (a new ``seed0`` gives cases no rule was tuned on)."""
     only = kinds
     kinds = []
     n_null, n_par, n_pair, n_out = round(0.15 * n), round(0.15 * n), round(0.12 * n), round(0.13 * n)
@@ -78,7 +79,7 @@ def case_list(n: int, kinds=None) -> list[tuple[str, int, object]]:
     kinds += [("mechanism", MECHANISM_CASES[i % len(MECHANISM_CASES)]) for i in range(n_mech)]
     kinds += [("pair", ("yaw_damper_unloading", "conicity") if i % 2 == 0 else None) for i in range(n_pair)]
     kinds += [("outside", list(OUTSIDE_CASES)[i % len(OUTSIDE_CASES)]) for i in range(n_out)]
-    out = [(k, 1000 + i, w) for i, (k, w) in enumerate(kinds)]
+    out = [(k, seed0 + i, w) for i, (k, w) in enumerate(kinds)]
     # run order: the kinds interleaved in proportion, so that any prefix of the run (a suite stopped early,
     # then --resume) is a fair mix of null, parameter, mechanism, pair and outside cases
     count = {k: sum(1 for c in out if c[0] == k) for k, _ in kinds}
@@ -155,15 +156,15 @@ def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
 
 
 def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=None, reverse: bool = False,
-        others=(), keep: Path | None = None) -> pd.DataFrame:
+        others=(), keep: Path | None = None, seed0: int = 1000) -> pd.DataFrame:
     base = twin_baseline("original")
     done = _done([out] if resume else []) | _done(others)
-    todo = [c for c in case_list(n_cases, only) if f"{c[0]}-{c[1]}" not in done]
+    todo = [c for c in case_list(n_cases, only, seed0) if f"{c[0]}-{c[1]}" not in done]
     if reverse:  # a second process working from the other end (with --others naming the first's CSV)
         todo = todo[::-1]
     prof = plateau_profile(SPEEDS_KMH, HOLD_S)
     config = DiagnoseConfig()
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(abs(seed0 - 1000))  # the batches' track levels (seed0 1000: as in the first runs)
     code = code_version()
     for b in range(0, len(todo), BATCH):
         batch = todo[b:b + BATCH]
@@ -203,6 +204,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=104)
     ap.add_argument("--out", type=Path, default=Path("twin-results.csv"))
+    ap.add_argument("--seed-base", type=int, default=1000,
+                    help="the first case's seed (cases are named <kind>-<seed>); the verdict rules were set "
+                         "looking at seeds 1000-1103 and a few near 2000, so a fresh base (5000) gives an untuned test")
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--table", action="store_true", help="print the table of an existing CSV only")
     ap.add_argument("--save", type=Path, help="also keep every recording as <case>.npz in this folder")
@@ -231,7 +235,7 @@ def main() -> None:
         if a.code:
             df = df[df["code"].astype(str).isin(a.code)]
     else:
-        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others, a.keep)
+        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others, a.keep, a.seed_base)
     tab = score_table(df.to_dict("records"))
     print()
     print(tab.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
