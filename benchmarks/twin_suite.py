@@ -200,6 +200,38 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
     return pd.read_csv(out, keep_default_na=False, na_values=[""])
 
 
+def markdown(tab: pd.DataFrame) -> str:
+    """The score table as a Markdown table (as in the README)."""
+    def cell(v):
+        if isinstance(v, float):
+            return "-" if not np.isfinite(v) else f"{v:.0f}" if abs(v) >= 10 else f"{v:.2f}"
+        return str(v)
+
+    lines = ["| " + " | ".join(tab.columns) + " |", "|" + "---|" * len(tab.columns)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in tab.itertuples(index=False)]
+    return "\n".join(lines)
+
+
+def by_mechanism(df: pd.DataFrame) -> pd.DataFrame:
+    """Per hidden mechanism of the single-mechanism cases: cases, named right (of them with high or
+    moderate confidence), and the outcomes otherwise."""
+    g = df[df["kind"] == "mechanism"].copy()
+    g["mech"] = g["truth"].astype(str).str.split(":").str[0]
+    confident = g["confidence"].isin(["high", "moderate"])
+    out = g.assign(confident_right=g["right"].astype(bool) & confident).groupby("mech").agg(
+        cases=("case", "size"), right=("right", "sum"), confident_right=("confident_right", "sum"),
+        nothing_missing=("outcome", lambda o: int((o == "nothing_missing").sum())),
+        unexplained=("outcome", lambda o: int((o == "unexplained").sum())))
+    return out.reset_index()
+
+
+def names(df: pd.DataFrame) -> pd.DataFrame:
+    """Every row where a mechanism was named, right or wrong."""
+    named = df["named"].astype(str).replace({"nan": "", "-": ""}) != ""
+    cols = ["case", "truth", "named", "confidence", "right", "wrong_name", "parameter_error", "misfit_ratio"]
+    return df.loc[named, cols]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=104)
@@ -220,6 +252,7 @@ def main() -> None:
     ap.add_argument("--rows", type=Path, help="with --rescore: also write the rescored rows to this (new) CSV")
     ap.add_argument("--floor-db", type=float, help="with --rescore: re-evaluate the stored fits at this "
                     "model-form floor first (an approximation: the values stay those fitted at the run's floor)")
+    ap.add_argument("--markdown", action="store_true", help="print the table as Markdown (for the README)")
     ap.add_argument("--code", nargs="*", help="with --table: only the rows of these code versions (the CSV's "
                     "code column)")
     a = ap.parse_args()
@@ -238,7 +271,11 @@ def main() -> None:
         df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others, a.keep, a.seed_base)
     tab = score_table(df.to_dict("records"))
     print()
-    print(tab.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    print(markdown(tab) if a.markdown else tab.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    print("\nsingle mechanisms, by mechanism:")
+    print(by_mechanism(df).to_string(index=False))
+    print("\nevery name given:")
+    print(names(df).to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print(f"\n{len(df)} cases; right = the hidden mechanism(s) named (mechanism/pair) or no mechanism named "
           "(null, parameter, outside); confident wrong name = a named mechanism that is not the truth with "
           "high or moderate confidence")
