@@ -183,6 +183,8 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
             recs = simulate_cases(cases, prof, track_seed=int(batch[0][1]))
         t_sim = time.perf_counter() - t0
         for c, rec in zip(cases, recs):
+            if others and c["truth"].case in _done(others):
+                continue  # the process from the other end diagnosed it while this batch was simulated
             if save is not None:
                 save.mkdir(parents=True, exist_ok=True)
                 save_recording_npz(rec, save / f"{c['truth'].case}.npz")
