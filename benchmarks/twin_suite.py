@@ -48,7 +48,7 @@ HOLD_S = 90.0
 BATCH = 8
 COLUMNS = ["case", "kind", "truth", "outcome", "named", "confidence", "right", "wrong_name", "mis_set_found",
            "parameter_error", "misfit_before_db", "misfit_after_db", "misfit_ratio", "time_s", "recording_sim_s",
-           "truth_values", "named_values", "code"]
+           "truth_values", "named_values", "code", "mis_set"]
 
 
 def code_version() -> str:

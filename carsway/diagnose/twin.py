@@ -361,6 +361,7 @@ def score(truth: TwinTruth, diag) -> dict:
     else:
         row["right"] = diag.outcome != "mechanism"
         row["wrong_name"] = confident
+    row["mis_set"] = ";".join(m["parameter"] for m in diag.verdict.mis_set) or "-"
     if truth.kind == "parameter":
         d = next(iter(truth.values))
         row["mis_set_found"] = any(m["parameter"] == d for m in diag.verdict.mis_set)
@@ -378,12 +379,23 @@ def score(truth: TwinTruth, diag) -> dict:
     return row
 
 
+def _wrong_mis_set(g: pd.DataFrame):
+    """Cases of ``g`` that call a parameter mis-set that is not the one the truth mis-set."""
+    if "mis_set" not in g or g["mis_set"].isna().all():
+        return "-"
+    named = g["mis_set"].fillna("-").astype(str) != "-"
+    found = g["mis_set_found"].astype(str) == "True" if "mis_set_found" in g else False
+    return int((named & ~found).sum())
+
+
 def score_table(rows) -> pd.DataFrame:
     """Per kind: cases, right, outcomes, wrong names, median parameter error, median misfit after/before.
 
     "right" is: the true mechanism(s) named (mechanism, pair), and no mechanism named (null, parameter,
     outside); for a null case "nothing missing" is the fully right answer and "unexplained" a false
-    discovery without a false name.
+    discovery without a false name.  "mis-set named" counts the parameter-only cases whose mis-set
+    parameter is among the diagnosis' mis-set parameters; "wrong mis-set" the null and parameter-only
+    cases that call some other parameter mis-set ("-" for rows scored before the ``mis_set`` column).
     """
     df = pd.DataFrame(rows)
     out = []
@@ -392,6 +404,9 @@ def score_table(rows) -> pd.DataFrame:
                     "nothing missing": int((g["outcome"] == "nothing_missing").sum()),
                     "unexplained": int((g["outcome"] == "unexplained").sum()),
                     "confident wrong name": int(g["wrong_name"].sum()),
+                    "mis-set named": (f"{int((g['mis_set_found'].astype(str) == 'True').sum())}/{len(g)}" if kind == "parameter"
+                                      else "-"),
+                    "wrong mis-set": _wrong_mis_set(g) if kind in ("null", "parameter") else "-",
                     "median parameter error": float(np.nanmedian(g["parameter_error"])) if g["parameter_error"].notna().any() else float("nan"),
                     "median misfit after/before": float(np.nanmedian(g["misfit_ratio"])),
                     "mean time [s]": float(np.nanmean(g["time_s"]))})

@@ -6,7 +6,8 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    fitted explains the recording within noise (no significant cell, the map's
    chi^2 test does not reject at 1 %), or if re-tuning the file's own
    parameters within their uncertainty does; a parameter the re-tune had to
-   move by more than its stated uncertainty is reported as mis-set.
+   move by more than its stated uncertainty is reported as mis-set (only
+   then: with the file's values within noise nothing is mis-set).
 2. **A named mechanism** only if all hold for the best candidate (lowest BIC):
    it improves on the re-tuned baseline by ``DELTA_BIC_NAME`` or more, its
    held-out chi^2 per cell is lower than the re-tuned baseline's, it
@@ -48,6 +49,9 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    within noise by a conicity, confidence high, while its residual sat in
    the carbody channels alone: conicity plausibility 0.25; the correctly
    named mechanisms had 0.5-1.0.)
+9. **Mis-set beside a name**: with a named mechanism, the mis-set parameters
+   reported are those of the named structure's own fit, not the re-tuned
+   baseline's (those explain the misfit without the mechanism).
 
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
@@ -60,6 +64,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from carsway.diagnose.collapse import describe
+from carsway.diagnose.retune import mis_set
 from carsway.errors import ParameterError
 
 DELTA_BIC_NAME = 10.0
@@ -111,16 +116,26 @@ def excess(fr) -> float:
     return max(0.0, fr.chi2 - (fr.n_cells - fr.n_params))
 
 
-def explains(fr, reference) -> bool:
+def findings(*frs) -> int:
+    """The most finding cells among ``frs`` (None skipped): the size of the mismatch found."""
+    return max([int(f.residuals.significant.sum()) for f in frs if f is not None] or [0])
+
+
+def explains(fr, reference, baseline=None) -> bool:
     """Within noise, or the excess chi^2 cut by ``EXPLAINED_FRACTION`` with (almost) no finding left.
 
-    "Almost": at most one finding cell in ten of the reference's (at least one) may remain, so that a
-    lone cell elsewhere in the map does not block a structure that removed the mismatch.
+    "Almost": at most one finding cell in ten of the mismatch found (the reference's or the baseline's,
+    whichever has more; at least one) may remain, so that a lone cell elsewhere in the map does not block
+    a structure that removed the mismatch.  (The baseline's too since 2026-12-13: a re-tune that fits
+    better cuts the reference's findings and with them the allowance - with the simulated re-tune of
+    the branch ``sim-retune`` the suite's mechanism-5033, the true series stiffness, left 5 cells where
+    the re-tuned baseline had 46, and went from named to "in part".  On main's third-run diagnoses the
+    change alters no verdict.)
     """
     if within_noise(fr):
         return True
     left = int(fr.residuals.significant.sum())
-    allowed = max(1, int(0.1 * int(reference.residuals.significant.sum())))
+    allowed = max(1, int(0.1 * findings(reference, baseline)))
     return removed_share(fr, reference) >= EXPLAINED_FRACTION and left <= allowed
 
 
@@ -240,15 +255,31 @@ def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, par
     :attr:`carsway.diagnose.collapse.CollapseResult.signature`) enables rule 8.
     """
     v = _decide(baseline, retuned, candidates, pairs, mis_set, titles)
-    return _signature_checked(_edge_checked(_retune_checked(v, params)), signature)
+    return _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
+
+
+def _own_mis_set(v: "Verdict", params) -> "Verdict":
+    """Rule 9: with a named mechanism the mis-set parameters are those of the named structure's own fit.
+
+    The re-tuned baseline's mis-set parameters explain the misfit without the mechanism; reported beside
+    it they contradict it: the third suite run's mechanism-5033 (the true series stiffness, named) listed
+    carbody.yaw_inertia_kgm2 as mis-set by the spectral re-tune, and on the branch ``sim-retune``
+    mechanism-5077 (a flexible mode) got creep.reduction from the simulated re-tune that the mode beat.
+    """
+    if params is None or v.outcome != "mechanism" or v.best is None:
+        return v
+    return replace(v, mis_set=tuple(mis_set(params, v.best.theta, v.best.sd)))
 
 
 def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) -> Verdict:
     titles = titles or {}
     reasons = []
     if within_noise(baseline):
+        # no mis-set parameter beside it: the file's values fit, and a re-tune's moves are then the prior's
+        # compromise among correlated parameters (on the sim-retune branch the suite's parameter-5030,
+        # the yaw inertia 12 % low, had its simulated re-tune call contact.reference_amplitude_m "mis-set")
         return Verdict("nothing_missing", "nothing is missing: the baseline fits the recording within noise",
-                       "high", best=baseline, reasons=("baseline within noise",), mis_set=tuple(mis_set))
+                       "high", best=baseline, reasons=("baseline within noise",))
     ref = retuned if retuned is not None else baseline
     if retuned is not None and baseline.bic < retuned.bic:
         # the re-tune did not help (in this model): judge candidates against the baseline
@@ -273,7 +304,7 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
     runner = cands[1] if len(cands) > 1 else None
     d_ref = ref.bic - best.bic
     cv_ok = not (np.isfinite(best.cv) and np.isfinite(ref.cv)) or best.cv < ref.cv
-    expl = explains(best, ref)
+    expl = explains(best, ref, baseline)
     distinct = runner is None or runner.bic - best.bic >= DELTA_BIC_DISTINCT
     reasons.append(f"best single candidate {best.key}: BIC {best.bic:.1f} vs re-tuned baseline {ref.bic:.1f} "
                    f"(delta {d_ref:.1f}), held-out chi2/cell {best.cv:.2f} vs {ref.cv:.2f}")
@@ -282,7 +313,7 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
     # a pair, when one mechanism is not enough
     if prs and not expl:
         p = prs[0]
-        if p.bic < best.bic - DELTA_BIC_NAME and explains(p, ref) and (not np.isfinite(p.cv) or p.cv < best.cv):
+        if p.bic < best.bic - DELTA_BIC_NAME and explains(p, ref, baseline) and (not np.isfinite(p.cv) or p.cv < best.cv):
             keys = tuple(m.key for m in p.structure.mechanisms)
             head = "two mechanisms are missing: " + " and ".join(titles.get(k, k) for k in keys)
             reasons.append(f"pair {p.key}: BIC {p.bic:.1f} explains the residual; the best single does not")
@@ -306,7 +337,7 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
                        "tell them apart)", "low", named=keys, alternatives=alts, best=best, reasons=tuple(reasons),
                        mis_set=tuple(mis_set))
     part = removed_share(best, ref)
-    left, before_n = int(best.residuals.significant.sum()), int(ref.residuals.significant.sum())
+    left, before_n = int(best.residuals.significant.sum()), findings(ref, baseline)
     if (not expl and d_ref >= DELTA_BIC_NAME and cv_ok and distinct and part >= PARTIAL_FRACTION
             and left <= PARTIAL_FINDINGS * before_n):
         # rule 7: the clear best, most of the misfit removed, a residual left - named, in part, with low confidence

@@ -16,7 +16,7 @@ def _fit(key_mechs, chi2, n_params, cv, rm):
     n = rm.n_valid
     return SimpleNamespace(structure=Structure(mechanisms=tuple(key_mechs)), key="+".join(m.key for m in key_mechs) or "baseline",
                            chi2=chi2, n_cells=n, n_params=n_params, bic=chi2 + n_params * np.log(n), cv=cv,
-                           residuals=rm)
+                           residuals=rm, theta={}, sd={})
 
 
 def _maps():
@@ -29,6 +29,10 @@ def test_nothing_missing_when_the_baseline_fits():
     quiet, _ = _maps()
     v = decide(_fit((), 0.8 * quiet.n_valid, 2, 1.0, quiet), None, [])
     assert v.outcome == "nothing_missing" and v.named == ()
+    # a re-tune's moves are not reported when the file's values fit (twin parameter-5030, rule 1)
+    moved = ({"parameter": "contact.reference_amplitude_m", "file_value": 0.0055, "fitted_value": 0.0046, "sd": 1e-4},)
+    v = decide(_fit((), 0.8 * quiet.n_valid, 2, 1.0, quiet), None, [], mis_set=moved)
+    assert v.outcome == "nothing_missing" and v.mis_set == () and "mis-set" not in v.headline
 
 
 def test_a_clear_winner_is_named_and_a_tie_is_not_confident():
@@ -92,6 +96,32 @@ def test_a_mechanism_that_only_re_sets_file_parameters_is_reported_as_mis_set():
     unl.theta = {"yaw_damper_unloading.unloading_velocity_mps": 0.003, "yaw_damper_unloading.c2_ratio": 0.1}
     v = decide(base, None, [unl], params=params)
     assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading",)
+
+
+def test_beside_a_named_mechanism_the_mis_set_parameters_are_its_own():
+    """Rule 9 (verdict.py): on the sim-retune branch the suite's mechanism-5077 (a flexible mode) got
+    creep.reduction 'mis-set' from the simulated re-tune that the mode then beat; with the mode named only
+    its own fit's count."""
+    from pathlib import Path
+
+    from carsway.diagnose.catalogue import by_key
+    from carsway.model.param_files import load_vehicle
+
+    params = load_vehicle(Path(__file__).resolve().parents[1] / "data" / "diagnose" / "baseline.toml")
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    flex = _fit((by_key("flexible_mode"),), quiet.n_valid, 5, 1.0, quiet)
+    flex.theta = {"flexible_mode.freq_hz": 9.2, "flexible_mode.zeta": 0.03, "flexible_mode.gain": 0.4}
+    by_retune = ({"parameter": "creep.reduction", "file_value": 0.5, "fitted_value": 0.65, "sd": 0.02},)
+    v = decide(base, None, [flex], mis_set=by_retune, params=params)
+    assert v.outcome == "mechanism" and v.mis_set == ()
+    # a parameter the named structure re-tuned itself, by more than its uncertainty, is reported
+    y0 = params.get("carbody.yaw_inertia_kgm2")
+    flex.theta = {**flex.theta, "retune.carbody.yaw_inertia_kgm2": 1.3 * y0}
+    flex.sd = {"retune.carbody.yaw_inertia_kgm2": 0.02 * y0}
+    v = decide(base, None, [flex], mis_set=by_retune, params=params)
+    assert [m["parameter"] for m in v.mis_set] == ["carbody.yaw_inertia_kgm2"]
+    assert decide(base, None, [flex], mis_set=by_retune).mis_set == by_retune   # without the file: as given
 
 
 def test_a_pair_without_a_held_out_score_is_named_with_low_confidence_only():

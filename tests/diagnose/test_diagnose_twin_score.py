@@ -1,0 +1,30 @@
+"""The twin suite's score table (carsway.diagnose.twin.score_table) on hand-made rows."""
+
+import numpy as np
+
+from carsway.diagnose.twin import score_table
+
+
+def row(kind, outcome, right, wrong=False, mis_set=None, err=np.nan, ratio=1.0, t=10.0, named="-"):
+    return {"kind": kind, "outcome": outcome, "right": right, "wrong_name": wrong, "mis_set_found": mis_set,
+            "parameter_error": err, "misfit_ratio": ratio, "time_s": t, "mis_set": named}
+
+
+def test_the_table_counts_each_kind():
+    rows = [row("mechanism", "mechanism", True, err=0.1, ratio=0.2), row("mechanism", "mechanism", False, wrong=True),
+            row("null", "nothing_missing", True), row("null", "unexplained", True, ratio=0.8),
+            row("parameter", "nothing_missing", True, mis_set=True, named="contact.conicity"),
+            row("parameter", "nothing_missing", True, mis_set=False, named="creep.reduction"),
+            row("parameter", "unexplained", True, mis_set="False")]  # as read back from a CSV
+    tab = score_table(rows).set_index("kind")
+    assert tab.loc["mechanism", "right"] == "1/2" and tab.loc["mechanism", "confident wrong name"] == 1
+    assert tab.loc["mechanism", "median parameter error"] == 0.1
+    assert tab.loc["null", "nothing missing"] == 1 and tab.loc["null", "unexplained"] == 1
+    assert tab.loc["null", "median misfit after/before"] == 0.9
+    # the parameter-only cases: how many name their mis-set parameter (a CSV's "False" is not a find)
+    assert tab.loc["parameter", "mis-set named"] == "1/3" and tab.loc["null", "mis-set named"] == "-"
+    # another parameter called mis-set: the parameter case's creep.reduction; none on the nulls
+    assert tab.loc["parameter", "wrong mis-set"] == 1 and tab.loc["null", "wrong mis-set"] == 0
+    assert tab.loc["mechanism", "wrong mis-set"] == "-"
+    old = score_table([{k: v for k, v in r.items() if k != "mis_set"} for r in rows]).set_index("kind")
+    assert old.loc["parameter", "wrong mis-set"] == "-"   # rows scored before the column
