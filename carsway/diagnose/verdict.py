@@ -64,7 +64,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from carsway.diagnose.collapse import describe
-from carsway.diagnose.retune import mis_set
+from carsway.diagnose.retune import mis_set as moved_parameters
 from carsway.errors import ParameterError
 
 DELTA_BIC_NAME = 10.0
@@ -268,7 +268,7 @@ def _own_mis_set(v: "Verdict", params) -> "Verdict":
     """
     if params is None or v.outcome != "mechanism" or v.best is None:
         return v
-    return replace(v, mis_set=tuple(mis_set(params, v.best.theta, v.best.sd)))
+    return replace(v, mis_set=tuple(moved_parameters(params, v.best.theta, v.best.sd)))
 
 
 def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) -> Verdict:
