@@ -384,8 +384,14 @@ def _wrong_mis_set(g: pd.DataFrame):
     if "mis_set" not in g or g["mis_set"].isna().all():
         return "-"
     named = g["mis_set"].fillna("-").astype(str) != "-"
-    found = g["mis_set_found"].astype(str) == "True" if "mis_set_found" in g else False
-    return int((named & ~found).sum())
+    return int((named & ~_mis_set_found(g)).sum())
+
+
+def _mis_set_found(g: pd.DataFrame) -> pd.Series:
+    """``mis_set_found`` as booleans, whether from rows (bool, None) or read back from a CSV ("True")."""
+    if "mis_set_found" not in g:
+        return pd.Series(False, index=g.index)
+    return g["mis_set_found"].astype(str) == "True"
 
 
 def score_table(rows) -> pd.DataFrame:
@@ -404,8 +410,7 @@ def score_table(rows) -> pd.DataFrame:
                     "nothing missing": int((g["outcome"] == "nothing_missing").sum()),
                     "unexplained": int((g["outcome"] == "unexplained").sum()),
                     "confident wrong name": int(g["wrong_name"].sum()),
-                    "mis-set named": (f"{int((g['mis_set_found'].astype(str) == 'True').sum())}/{len(g)}" if kind == "parameter"
-                                      else "-"),
+                    "mis-set named": f"{int(_mis_set_found(g).sum())}/{len(g)}" if kind == "parameter" else "-",
                     "wrong mis-set": _wrong_mis_set(g) if kind in ("null", "parameter") else "-",
                     "median parameter error": float(np.nanmedian(g["parameter_error"])) if g["parameter_error"].notna().any() else float("nan"),
                     "median misfit after/before": float(np.nanmedian(g["misfit_ratio"])),

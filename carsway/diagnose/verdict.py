@@ -134,7 +134,7 @@ def explains(fr, reference, baseline=None) -> bool:
     """
     if within_noise(fr):
         return True
-    left = int(fr.residuals.significant.sum())
+    left = findings(fr)
     allowed = max(1, int(0.1 * findings(reference, baseline)))
     return removed_share(fr, reference) >= EXPLAINED_FRACTION and left <= allowed
 
@@ -337,7 +337,7 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
                        "tell them apart)", "low", named=keys, alternatives=alts, best=best, reasons=tuple(reasons),
                        mis_set=tuple(mis_set))
     part = removed_share(best, ref)
-    left, before_n = int(best.residuals.significant.sum()), findings(ref, baseline)
+    left, before_n = findings(best), findings(ref, baseline)
     if (not expl and d_ref >= DELTA_BIC_NAME and cv_ok and distinct and part >= PARTIAL_FRACTION
             and left <= PARTIAL_FINDINGS * before_n):
         # rule 7: the clear best, most of the misfit removed, a residual left - named, in part, with low confidence
