@@ -163,7 +163,7 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
     if reverse:  # a second process working from the other end (with --others naming the first's CSV)
         todo = todo[::-1]
     prof = plateau_profile(SPEEDS_KMH, HOLD_S)
-    config = DiagnoseConfig()
+    config = DiagnoseConfig(sim_report_s=0.0)  # the report simulation draws figures only: not scored
     rng = np.random.default_rng(abs(seed0 - 1000))  # the batches' track levels (seed0 1000: as in the first runs)
     code = code_version()
     for b in range(0, len(todo), BATCH):

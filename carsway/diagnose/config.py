@@ -56,6 +56,11 @@ class DiagnoseConfig:
         Simulated time per speed bin of the refinement variants [s] (they share one track realisation,
         so their differences are less noisy than their levels).
     sim_settle_s : float
+    sim_report_s : float
+        Simulated time per speed bin [s] of the before/after models drawn in the report and compared
+        by Sperling index (0: the finals' own ``sim_segment_s``).  One finals' dwell is short for a
+        Sperling index: on the README sample the after-model's carbody Sperling at 185 km/h read
+        1.36-1.52 over two track realisations of 100 s, 1.57-1.59 of 600 s, against the recording's 1.58.
     seed : int
         Seed of the simulated track irregularities (common to all variants).
     max_candidates : int
@@ -86,6 +91,7 @@ class DiagnoseConfig:
     sim_segment_s: float = 100.0
     sim_design_s: float = 60.0
     sim_settle_s: float = 10.0
+    sim_report_s: float = 400.0
     seed: int = 0
     max_candidates: int = 2
     fit_pairs: bool = True
@@ -109,6 +115,9 @@ class DiagnoseConfig:
             raise ParameterError("min_segments must be at least 2")
         if self.sim_settle_s >= min(self.sim_segment_s, self.sim_design_s):
             raise ParameterError("sim_settle_s must be shorter than sim_segment_s")
+        if self.sim_report_s != 0 and not self.sim_report_s > self.sim_settle_s:
+            raise ParameterError(f"sim_report_s must be 0 (the finals' simulation) or longer than sim_settle_s "
+                                 f"({self.sim_settle_s:g} s), got {self.sim_report_s:g}")
 
     @property
     def band_edges_hz(self) -> np.ndarray:

@@ -39,7 +39,7 @@ from carsway.diagnose.features import FeatureSet, recording_features
 from carsway.diagnose.fit import FitResult, evaluate, fit, recounted
 from carsway.diagnose.predict import CorrectedPredictor, SpectralPredictor, Structure, mechanism_theta, retuned_params
 from carsway.diagnose.refine import simulate_and_refine
-from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
+from carsway.diagnose.simbackend import NotSimulable, SimulationPredictor, simulation_available
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
 from carsway.diagnose.verdict import Verdict, decide, within_noise
@@ -85,6 +85,10 @@ class Diagnosis:
     #: parameters, titles): ``verdict.decide(**decision, params=vehicle)`` makes the verdict again, so
     #: that a change of the rules can be scored on stored diagnoses without simulating anew.
     decision: dict = field(default_factory=dict)
+    #: The before/after models simulated at ``config.sim_report_s`` per speed bin for the report's overlays
+    #: and the Sperling comparison: ``{"segment_s": s, "before": FeatureSet, "after": FeatureSet}`` (empty:
+    #: the overlays are the finals' own features).
+    overlay: dict = field(default_factory=dict)
 
     @property
     def outcome(self) -> str:
@@ -102,6 +106,44 @@ class Diagnosis:
     @property
     def misfit_after_db(self) -> float:
         return self.final.misfit_db if self.final is not None else float("nan")
+
+    def overlay_features(self) -> dict:
+        """The features drawn as "before" and "after": the report simulation's, else the finals' own."""
+        return {"before": self.overlay.get("before", None if self.before is None else self.before.model),
+                "after": self.overlay.get("after", None if self.final is None else self.final.model)}
+
+    def sperling_comparison(self) -> dict:
+        """The carbody lateral Sperling index of the recording and of the models before/after, per speed bin.
+
+        ``rows``: one per diagnosed speed bin and carbody channel; ``largest_before``/``largest_after``:
+        the row of the largest ``|model - recording|``.  The index is the band-limited GB/T 5599 one of
+        :func:`carsway.diagnose.features._sperling_by_bin` (mean over 5 s records), the models' from the
+        report simulation (:attr:`overlay`).  It is shown beside the spectral misfit because the misfit
+        counts only significant cells, while a Sperling index sums the whole 0.5-20 Hz band.
+        """
+        rec = self.recording
+        feats = self.overlay_features()
+        if rec is None or feats["after"] is None:
+            return {}
+        rows = []
+        for i, b in enumerate(rec.bins):
+            if b.status != "ok":
+                continue
+            for j, ch in enumerate(rec.channels):
+                w = float(rec.sperling[i, j])
+                if not np.isfinite(w):
+                    continue
+                row = {"speed_bin": b.label, "speed_kmh": b.speed_mps * 3.6, "channel": ch, "recording": w}
+                for k, fs in feats.items():
+                    row[k] = float(fs.sperling[i, j]) if fs is not None else float("nan")
+                rows.append(row)
+        out = {"segment_s": self.overlay.get("segment_s", self.config.sim_segment_s), "rows": rows}
+        for k in ("before", "after"):
+            ok = [r for r in rows if np.isfinite(r[k])]
+            if ok:
+                r = max(ok, key=lambda r: abs(r[k] - r["recording"]))
+                out[f"largest_{k}"] = {**r, "difference": r[k] - r["recording"]}
+        return out
 
     def redecided(self, vehicle: VehicleParams | None = None) -> "Diagnosis":
         """The diagnosis with its verdict made again by the current rules from :attr:`decision`.
@@ -181,6 +223,7 @@ class Diagnosis:
             "settings": self.config.to_dict(),
             "timings_s": self.timings,
             "oma": self.oma,
+            "sperling": self.sperling_comparison(),
         }
 
 
@@ -373,6 +416,12 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         timings["simulation"] = time.perf_counter() - t
     elif use_sim:
         before = final = nuis
+    overlay = {}
+    if use_sim and config.sim_report_s > 0:
+        say(f"simulating the before/after models for the report ({config.sim_report_s:g} s per speed bin)")
+        t = time.perf_counter()
+        overlay = _report_simulation(sim, before, final, config, notes)
+        timings["report_simulation"] = time.perf_counter() - t
     improved = _improved_vehicle(params, final, verdict, notes)
     named = _named(final, verdict, params)
     say("operational modal analysis of the recorded swaying")
@@ -385,7 +434,27 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
                      final=final, before=before, collapse=col0,
                      sensitivity=sens, improved=improved, named=tuple(named), notes=tuple(notes),
                      skipped_channels=layout.skipped, sensors=layout.sensors, timings=timings, oma=oma,
-                     decision=decision)
+                     decision=decision, overlay=overlay)
+
+
+def _report_simulation(sim, before, final, config, notes) -> dict:
+    """The before/after models simulated at ``config.sim_report_s`` per speed bin (Diagnosis.overlay).
+
+    Only for the report: the verdict and the misfit numbers stay those of the finals (``sim_segment_s``),
+    so that the suite's scores do not depend on it.  Nothing is simulated when the final model is not a
+    simulated one (a mechanism the simulation cannot express) or the report length is not longer.
+    """
+    if before is None or final is None or config.sim_report_s <= config.sim_segment_s:
+        return {}
+    if final.backend != "simulation":
+        return {}
+    items = [(before.structure, before.theta)] + ([] if final is before else [(final.structure, final.theta)])
+    try:
+        feats = sim.features_many(items, segment_s=config.sim_report_s)
+    except NotSimulable as exc:
+        notes.append(f"report simulation not made: {exc}")
+        return {}
+    return {"segment_s": float(config.sim_report_s), "before": feats[0][0], "after": feats[-1][0]}
 
 
 def _oma(rec, config, spec_pred, theta, notes) -> dict:

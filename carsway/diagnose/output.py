@@ -52,9 +52,7 @@ def _speed_features(fs: FeatureSet, source: str) -> pd.DataFrame:
 
 def report_tables(diag) -> dict[str, pd.DataFrame]:
     """The tables of the report (also written to the output folder)."""
-    feats = {"recording": diag.recording,
-             "before": None if diag.before is None else diag.before.model,
-             "after": None if diag.final is None else diag.final.model}
+    feats = {"recording": diag.recording, **diag.overlay_features()}
     spectra, bands, speed = [], [], []
     for src, fs in feats.items():
         if fs is None:

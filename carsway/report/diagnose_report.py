@@ -174,6 +174,14 @@ def build_sections(d: dict, tables: dict) -> list[Section]:
                ["after (diagnosed model)", mis.get("after_db"), mis.get("after_chi2"), mis.get("n_cells"),
                 mis.get("backend")]],
               caption="log-spectral distance sqrt(mean r²) over the evaluated residual-map cells (notes §10.2)")
+    rows = (d.get("sperling") or {}).get("rows") or []
+    if rows:
+        fig.table(["speed bin", "channel", "recording", "before", "after", "after - recording"],
+                  [[r["speed_bin"], r["channel"], r["recording"], r["before"], r["after"],
+                    r["after"] - r["recording"]] for r in rows],
+                  caption=f"carbody lateral Sperling index (band-limited, 0.5-20 Hz); the models simulated "
+                          f"{d['sperling'].get('segment_s', 0):g} s per speed bin, the misfit above from the "
+                          f"finals' shorter simulation")
     for ch in _channels(tables):
         fig.figure(f"spectra_{ch}", figure_png(plot_spectra(tables, ch)),
                    f"{ch}: PSD per speed bin, recording and model before/after")
@@ -182,7 +190,9 @@ def build_sections(d: dict, tables: dict) -> list[Section]:
                    "dominant frequency in the swaying band against speed")
         if tables["speed_features"]["sperling"].notna().any():
             fig.figure("sperling_vs_speed", figure_png(plot_sperling(tables)),
-                       "band-limited Sperling index (GB/T 5599 spectral sum, 0.5-20 Hz; not compliant) against speed")
+                       "band-limited Sperling index (GB/T 5599 spectral sum, 0.5-20 Hz; not compliant) against speed"
+                       + (f"; models simulated {d['sperling']['segment_s']:g} s per speed bin"
+                          if (d.get("sperling") or {}).get("segment_s") else ""))
     if len(tables["residuals"]):
         for which in ("before", "after"):
             if (tables["residuals"]["which"] == which).any():
@@ -242,6 +252,20 @@ def rerender(folder) -> Path:
     return write_diagnosis_report(d, read_tables(folder), folder)
 
 
+def sperling_line(d: dict) -> str | None:
+    """One line: the largest carbody Sperling difference model - recording, before and after."""
+    sp = d.get("sperling") or {}
+    parts = []
+    for k in ("before", "after"):
+        r = sp.get(f"largest_{k}")
+        if r:
+            parts.append(f"{k} {r['difference']:+.2f} ({r['channel']}, {r['speed_kmh']:.0f} km/h)")
+    if not parts:
+        return None
+    return (f"Sperling, carbody lateral (models simulated {sp.get('segment_s', 0):g} s per speed bin): largest "
+            f"model - recording {', '.join(parts)}")
+
+
 def summary_lines(d: dict) -> list[str]:
     """The text summary the command prints."""
     out = [d["headline"] + (f" (confidence {d['confidence']})" if d.get("confidence") not in (None, "n/a") else "")]
@@ -253,6 +277,9 @@ def summary_lines(d: dict) -> list[str]:
     if mis.get("before_db") is not None:
         out.append(f"misfit (log-spectral distance): before {fmt(mis['before_db'])} dB, after "
                    f"{fmt(mis.get('after_db'))} dB ({mis.get('backend')})")
+    sp = sperling_line(d)
+    if sp:
+        out.append(sp)
     for s in (d.get("findings") or [])[:4]:
         out.append(f"finding: {s}")
     for n in d.get("notes", []):

@@ -60,6 +60,11 @@ def test_unloading_is_named_recovered_and_the_misfit_halves(tmp_path):
     vu = d["named"][0]["parameters"]["unloading_velocity_mps"]
     assert abs(vu / truth - 1.0) < 0.30, (vu, truth)
     assert d["misfit"]["after_db"] <= 0.5 * d["misfit"]["before_db"], d["misfit"]
+    # the report simulation (400 s per bin): the after model's carbody Sperling is nearer the recording's
+    # than the before model's (measured 2026-12-13: largest difference +0.13 after, -0.17 before)
+    sp = d["sperling"]
+    assert sp["segment_s"] == 400.0 and len(sp["rows"]) == 10
+    assert abs(sp["largest_after"]["difference"]) < abs(sp["largest_before"]["difference"]), sp
     # the improved vehicle is a parameter file the model runs, with the fitted unloading point
     improved = load_vehicle(out / "vehicle-diagnosed.toml")
     assert improved.yaw_damper.unloading_velocity_mps == pytest.approx(vu)
