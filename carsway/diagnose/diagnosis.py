@@ -167,7 +167,9 @@ class Diagnosis:
                 dec[key] = tuple(recounted(f, params, chans) for f in dec[key])
         v = decide(**dec, params=params)
         final = v.best if v.best is not None else self.before
-        return replace(self, vehicle=params, verdict=v, final=final, named=tuple(_named(final, v, params)))
+        # the report simulation drew the stored final, which the rules may replace: dropped
+        return replace(self, vehicle=params, verdict=v, final=final, named=tuple(_named(final, v, params)),
+                       overlay={})
 
     def to_pandas(self):
         import pandas as pd
