@@ -42,6 +42,16 @@ def _read_recording(log: Path, fmt, options, gps_log, gps_offset):
     return rec
 
 
+def _overlay_seconds(value: float) -> float:
+    from carsway.diagnose.config import DiagnoseConfig
+
+    settle = DiagnoseConfig.sim_settle_s
+    if value != 0 and not value > settle:
+        raise click.BadParameter(f"{value:g} s: give 0 (the decision's own simulation) or more than the "
+                                 f"{settle:g} s the simulation discards to settle")
+    return value
+
+
 @click.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @click.option("--vehicle", required=True, metavar="PARAMS",
@@ -66,10 +76,14 @@ def _read_recording(log: Path, fmt, options, gps_log, gps_offset):
 @click.option("--no-sensor-gravity", is_flag=True,
               help="The accelerometers do not measure the gravity component of the body roll.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated track.")
+@click.option("--overlay-seconds", type=float, default=400.0, show_default=True, metavar="SECONDS",
+              callback=lambda ctx, param, v: _overlay_seconds(v),
+              help="Simulated time per speed bin of the before/after models the report draws and compares by "
+                   "Sperling index (0: the decision's own 100 s, faster but noisier).")
 @click.option("--no-figures", is_flag=True, help="Write diagnosis.json and the tables only.")
 @click.option("--json", "as_json", is_flag=True, help="Print diagnosis.json on stdout instead of the summary.")
 def diagnose(logs, vehicle, gps_path, gps_format, gps_offset, out_dir, force, speed_bin_kmh, backend,
-             track_spectrum, sensors_path, no_sensor_gravity, seed, no_figures, as_json, **kw):
+             track_spectrum, sensors_path, no_sensor_gravity, seed, overlay_seconds, no_figures, as_json, **kw):
     """Diagnose what the vehicle model misses, from the recorded LOGS (one or more passes).
 
     Compares the recordings with the baseline vehicle per speed bin, locates the
@@ -87,7 +101,8 @@ def diagnose(logs, vehicle, gps_path, gps_format, gps_offset, out_dir, force, sp
     options = build_read_options(kw)
     sensors = _read_sensors(sensors_path) if sensors_path else {}
     config = DiagnoseConfig(speed_bin_kmh=speed_bin_kmh, backend=backend, track_spectrum=track_spectrum,
-                            sensors=sensors, sensor_gravity=not no_sensor_gravity, seed=seed)
+                            sensors=sensors, sensor_gravity=not no_sensor_gravity, seed=seed,
+                            sim_report_s=overlay_seconds)
     inputs = list(logs) + ([gps_path] if gps_path else []) + ([sensors_path] if sensors_path else [])
     out_dir = prepare_output_dir(out_dir or Path(f"{Path(logs[0]).stem}-diagnosis"), force=force, inputs=inputs)
     for name in ("diagnosis.json", "report.html", "vehicle-diagnosed.toml"):

@@ -116,7 +116,7 @@ class DiagnoseConfig:
         if self.sim_settle_s >= min(self.sim_segment_s, self.sim_design_s):
             raise ParameterError("sim_settle_s must be shorter than sim_segment_s")
         if self.sim_report_s != 0 and not self.sim_report_s > self.sim_settle_s:
-            raise ParameterError(f"sim_report_s must be 0 (the finals' simulation) or longer than sim_settle_s "
+            raise ParameterError(f"sim_report_s (--overlay-seconds) must be 0 (the finals' simulation) or longer than sim_settle_s "
                                  f"({self.sim_settle_s:g} s), got {self.sim_report_s:g}")
 
     @property

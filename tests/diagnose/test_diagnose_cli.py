@@ -74,3 +74,11 @@ def test_real_subprocess_exit_code(tmp_path):
                         "--out", str(tmp_path / "o"), "--no-figures"], capture_output=True, text=True, cwd=REPO)
     assert p.returncode == 3, p.stderr
     assert "not diagnosed" in p.stdout
+
+
+def test_overlay_seconds_shorter_than_the_settling_is_a_usage_error(tmp_path):
+    log, gps = _log(tmp_path, duration_s=60.0)
+    r = CliRunner().invoke(cli, ["diagnose", str(log), "--gps", str(gps), "--vehicle", "original",
+                                 "--overlay-seconds", "5", "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "--overlay-seconds" in r.output and "Traceback" not in r.output, r.output
+    assert not (tmp_path / "out").exists()
