@@ -137,7 +137,10 @@ class Diagnosis:
                 for k, fs in feats.items():
                     row[k] = float(fs.sperling[i, j]) if fs is not None else float("nan")
                 rows.append(row)
-        out = {"segment_s": self.overlay.get("segment_s", self.config.sim_segment_s), "rows": rows}
+        # how long the drawn models were simulated per bin (None: from the spectral model, not simulated)
+        simulated = self.final is not None and self.final.backend == "simulation"
+        out = {"segment_s": self.overlay.get("segment_s", self.config.sim_segment_s if simulated else None),
+               "rows": rows}
         for k in ("before", "after"):
             ok = [r for r in rows if np.isfinite(r[k])]
             if ok:

@@ -179,9 +179,8 @@ def build_sections(d: dict, tables: dict) -> list[Section]:
         fig.table(["speed bin", "channel", "recording", "before", "after", "after - recording"],
                   [[r["speed_bin"], r["channel"], r["recording"], r["before"], r["after"],
                     r["after"] - r["recording"]] for r in rows],
-                  caption=f"carbody lateral Sperling index (band-limited, 0.5-20 Hz); the models simulated "
-                          f"{d['sperling'].get('segment_s', 0):g} s per speed bin, the misfit above from the "
-                          f"finals' shorter simulation")
+                  caption=f"carbody lateral Sperling index (band-limited, 0.5-20 Hz); {_models_from(d['sperling'])}"
+                          f" (the misfit above from the decision's own simulation)")
     for ch in _channels(tables):
         fig.figure(f"spectra_{ch}", figure_png(plot_spectra(tables, ch)),
                    f"{ch}: PSD per speed bin, recording and model before/after")
@@ -191,8 +190,7 @@ def build_sections(d: dict, tables: dict) -> list[Section]:
         if tables["speed_features"]["sperling"].notna().any():
             fig.figure("sperling_vs_speed", figure_png(plot_sperling(tables)),
                        "band-limited Sperling index (GB/T 5599 spectral sum, 0.5-20 Hz; not compliant) against speed"
-                       + (f"; models simulated {d['sperling']['segment_s']:g} s per speed bin"
-                          if (d.get("sperling") or {}).get("segment_s") else ""))
+                       + (f"; {_models_from(d['sperling'])}" if d.get("sperling") else ""))
     if len(tables["residuals"]):
         for which in ("before", "after"):
             if (tables["residuals"]["which"] == which).any():
@@ -262,8 +260,12 @@ def sperling_line(d: dict) -> str | None:
             parts.append(f"{k} {r['difference']:+.2f} ({r['channel']}, {r['speed_kmh']:.0f} km/h)")
     if not parts:
         return None
-    return (f"Sperling, carbody lateral (models simulated {sp.get('segment_s', 0):g} s per speed bin): largest "
-            f"model - recording {', '.join(parts)}")
+    return (f"Sperling, carbody lateral ({_models_from(sp)}): largest model - recording {', '.join(parts)}")
+
+
+def _models_from(sp: dict) -> str:
+    return (f"models simulated {sp['segment_s']:g} s per speed bin" if sp.get("segment_s")
+            else "models from the spectral model")
 
 
 def summary_lines(d: dict) -> list[str]:

@@ -53,6 +53,9 @@ def test_without_a_report_simulation_the_finals_features_are_drawn():
     assert d.overlay_features() == {"before": None, "after": None}
     assert d.sperling_comparison() == {}
     assert sperling_line({"sperling": {}}) is None
+    # features from the spectral model (no simulation): said so, not "simulated 100 s"
+    sp = {"segment_s": None, "largest_after": {"difference": 0.1, "channel": "carbody_front_y", "speed_kmh": 160.0}}
+    assert "models from the spectral model" in sperling_line({"sperling": sp})
 
 
 @pytest.mark.parametrize("bad", [-1.0, 5.0])
