@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from itertools import combinations
 
 import numpy as np
@@ -89,6 +89,15 @@ class Diagnosis:
     #: and the Sperling comparison: ``{"segment_s": s, "before": FeatureSet, "after": FeatureSet}`` (empty:
     #: the overlays are the finals' own features).
     overlay: dict = field(default_factory=dict)
+
+    def __setstate__(self, state: dict) -> None:
+        # a diagnosis pickled before a field was added (twin_suite.py --keep) gets the field's default
+        for f in fields(self):
+            if f.name not in state and f.default_factory is not MISSING:
+                state[f.name] = f.default_factory()
+            elif f.name not in state and f.default is not MISSING:
+                state[f.name] = f.default
+        self.__dict__.update(state)
 
     @property
     def outcome(self) -> str:

@@ -28,12 +28,14 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    the end of its plausible range (the catalogue's bounds) is being stretched
    to imitate something else as often as it is the answer: it keeps its name
    but only **low** confidence, and the reason says which value sits where.
-6. A pair is named with **moderate** confidence only if it and the best single
+6. A pair is named (with **moderate** confidence) only if it and the best single
    have a held-out score (the spectral model's pairs are fitted jointly and
    cross-validated); the simulation's pair is the two best singles' values
-   combined, without a fit of its own or a held-out score, and gets **low**
-   confidence (twin suite: a null recording got "bump stop and yaw-damper
-   unloading", moderate, from it).
+   combined, without a fit of its own or a held-out score, and is not named:
+   the rules for a single go on (twin suite: a null recording got "bump stop
+   and yaw-damper unloading", moderate, from it; at low confidence, in the
+   third run's 104 cases, such pairs were named 5 times, on 2 nulls and 1
+   parameter-only case among them, and never fully right).
 7. **In part**: the best single candidate that would be named but does not
    explain - it removes at least ``PARTIAL_FRACTION`` of the excess chi^2 and
    leaves at most ``PARTIAL_FINDINGS`` of the findings, but more than rule 2
@@ -317,13 +319,12 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
             keys = tuple(m.key for m in p.structure.mechanisms)
             head = "two mechanisms are missing: " + " and ".join(titles.get(k, k) for k in keys)
             reasons.append(f"pair {p.key}: BIC {p.bic:.1f} explains the residual; the best single does not")
-            # rule 6: a pair without a held-out score has not shown that it predicts - low confidence
-            conf = "moderate" if np.isfinite(p.cv) and np.isfinite(best.cv) else "low"
-            if conf == "low":
-                reasons.append("the pair has no held-out score (the two singles' values combined, not fitted "
-                               "jointly): low confidence")
-            return Verdict("mechanism", head, conf, named=keys, best=p, reasons=tuple(reasons),
-                           mis_set=tuple(mis_set))
+            # rule 6: a pair without a held-out score has not shown that it predicts - not named
+            if np.isfinite(p.cv) and np.isfinite(best.cv):
+                return Verdict("mechanism", head, "moderate", named=keys, best=p, reasons=tuple(reasons),
+                               mis_set=tuple(mis_set))
+            reasons.append("the pair has no held-out score (the two singles' values combined, not fitted "
+                           "jointly): not named")
     if d_ref >= DELTA_BIC_NAME and cv_ok and expl:
         keys = tuple(m.key for m in best.structure.mechanisms)
         name = " and ".join(titles.get(k, k) for k in keys)

@@ -124,9 +124,10 @@ def test_beside_a_named_mechanism_the_mis_set_parameters_are_its_own():
     assert decide(base, None, [flex], mis_set=by_retune).mis_set == by_retune   # without the file: as given
 
 
-def test_a_pair_without_a_held_out_score_is_named_with_low_confidence_only():
+def test_a_pair_without_a_held_out_score_is_not_named():
     # rule 6: the best single does not explain, the pair does; without a held-out score (the simulation's
-    # pair: the singles' values combined) it is named, but not confidently
+    # pair: the singles' values combined) it is not named (third run: 5 such names at low confidence,
+    # 3 of them on null or parameter-only cases, none fully right) and the single's rules go on
     from carsway.diagnose.catalogue import BumpStop
 
     quiet, loud = _maps()
@@ -134,8 +135,8 @@ def test_a_pair_without_a_held_out_score_is_named_with_low_confidence_only():
     single = _fit((YawDamperUnloading(),), 2.5 * loud.n_valid, 4, 2.5, loud)
     pair = _fit((YawDamperUnloading(), BumpStop()), quiet.n_valid, 6, float("nan"), quiet)
     v = decide(base, None, [single], [pair])
-    assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading", "bump_stop")
-    assert v.confidence == "low" and any("held-out" in r for r in v.reasons)
+    assert v.outcome == "unexplained" and v.named == ()
+    assert any("held-out" in r and "not named" in r for r in v.reasons)
     # a pair with a held-out score better than the single's is named with moderate confidence
     scored = _fit((YawDamperUnloading(), BumpStop()), quiet.n_valid, 6, 1.0, quiet)
     assert decide(base, None, [single], [scored]).confidence == "moderate"
