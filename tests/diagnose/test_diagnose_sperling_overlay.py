@@ -62,3 +62,17 @@ def test_without_a_report_simulation_the_finals_features_are_drawn():
 def test_report_length_must_exceed_the_settling(bad):
     with pytest.raises(ParameterError, match="sim_report_s"):
         DiagnoseConfig(sim_report_s=bad)
+
+
+def test_a_diagnosis_pickled_before_the_overlay_field_loads_with_its_default():
+    # twin_suite.py --rescore reads diagnoses stored by older code (--keep)
+    import pickle
+
+    _, d = _diagnosis({"segment_s": 400.0})
+    state = dict(d.__dict__)
+    del state["overlay"]
+    old = Diagnosis.__new__(Diagnosis)
+    old.__setstate__(state)
+    assert old.overlay == {} and old.outcome == "nothing_missing"
+    again = pickle.loads(pickle.dumps(d))
+    assert again.overlay == {"segment_s": 400.0}
