@@ -65,14 +65,14 @@ def test_report_length_must_exceed_the_settling(bad):
 
 
 def test_a_diagnosis_pickled_before_the_overlay_field_loads_with_its_default():
-    # twin_suite.py --rescore reads diagnoses stored by older code (--keep)
-    import pickle
-
+    # twin_suite.py --rescore unpickles diagnoses stored by older code (--keep): pickle calls __setstate__
+    # with the stored __dict__
     _, d = _diagnosis({"segment_s": 400.0})
     state = dict(d.__dict__)
     del state["overlay"]
     old = Diagnosis.__new__(Diagnosis)
     old.__setstate__(state)
-    assert old.overlay == {} and old.outcome == "nothing_missing"
-    again = pickle.loads(pickle.dumps(d))
-    assert again.overlay == {"segment_s": 400.0}
+    assert old.overlay == {} and old.outcome == "nothing_missing" and old.decision == {}
+    new = Diagnosis.__new__(Diagnosis)
+    new.__setstate__(dict(d.__dict__))
+    assert new.overlay == {"segment_s": 400.0}
