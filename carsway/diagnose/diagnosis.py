@@ -431,7 +431,7 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
     elif use_sim:
         before = final = nuis
     overlay = {}
-    if use_sim and config.sim_report_s > 0:
+    if use_sim and _wants_report_simulation(before, final, config):
         say(f"simulating the before/after models for the report ({config.sim_report_s:g} s per speed bin)")
         t = time.perf_counter()
         overlay = _report_simulation(sim, before, final, config, notes)
@@ -451,6 +451,12 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
                      decision=decision, overlay=overlay)
 
 
+def _wants_report_simulation(before, final, config) -> bool:
+    """A report simulation is made for a simulated final model and a report length beyond the finals'."""
+    return (before is not None and final is not None and final.backend == "simulation"
+            and config.sim_report_s > config.sim_segment_s)
+
+
 def _report_simulation(sim, before, final, config, notes) -> dict:
     """The before/after models simulated at ``config.sim_report_s`` per speed bin (Diagnosis.overlay).
 
@@ -458,9 +464,7 @@ def _report_simulation(sim, before, final, config, notes) -> dict:
     so that the suite's scores do not depend on it.  Nothing is simulated when the final model is not a
     simulated one (a mechanism the simulation cannot express) or the report length is not longer.
     """
-    if before is None or final is None or config.sim_report_s <= config.sim_segment_s:
-        return {}
-    if final.backend != "simulation":
+    if not _wants_report_simulation(before, final, config):
         return {}
     items = [(before.structure, before.theta)] + ([] if final is before else [(final.structure, final.theta)])
     try:
