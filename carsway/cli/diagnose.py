@@ -43,12 +43,14 @@ def _read_recording(log: Path, fmt, options, gps_log, gps_offset):
 
 
 def _overlay_seconds(value: float) -> float:
+    """DiagnoseConfig's own check of ``sim_report_s``, reported as a usage error of the option."""
     from carsway.diagnose.config import DiagnoseConfig
+    from carsway.errors import ParameterError
 
-    settle = DiagnoseConfig.sim_settle_s
-    if value != 0 and not value > settle:
-        raise click.BadParameter(f"{value:g} s: give 0 (the decision's own simulation) or more than the "
-                                 f"{settle:g} s the simulation discards to settle")
+    try:
+        DiagnoseConfig(sim_report_s=value)
+    except ParameterError as exc:
+        raise click.BadParameter(str(exc)) from None
     return value
 
 

@@ -461,11 +461,8 @@ def _report_simulation(sim, before, final, config, notes) -> dict:
     """The before/after models simulated at ``config.sim_report_s`` per speed bin (Diagnosis.overlay).
 
     Only for the report: the verdict and the misfit numbers stay those of the finals (``sim_segment_s``),
-    so that the suite's scores do not depend on it.  Nothing is simulated when the final model is not a
-    simulated one (a mechanism the simulation cannot express) or the report length is not longer.
+    so that the suite's scores do not depend on it.  Called only where :func:`_wants_report_simulation`.
     """
-    if not _wants_report_simulation(before, final, config):
-        return {}
     items = [(before.structure, before.theta)] + ([] if final is before else [(final.structure, final.theta)])
     try:
         feats = sim.features_many(items, segment_s=config.sim_report_s)
