@@ -7,8 +7,10 @@ Every case is a truth vehicle (carsway.diagnose.twin.make_case: nothing hidden, 
 one catalogue mechanism with random parameters, two at once, or a change outside the catalogue),
 simulated along a speed profile with plateaus at 100-200 km/h on a track whose level and slope differ
 from the assumed spectrum, with sensor noise and GPS jitter.  The diagnosis gets the scrubbed
-recording and the baseline vehicle file only.  Cases are simulated in batches sharing one track; rows
-are appended to the CSV as they finish (``--resume`` skips the cases already there), and the table is
+recording and the baseline vehicle file only.  Cases are simulated in batches sharing one track
+(:func:`batch_plan`: a case's batch and track follow from ``--cases`` and ``--seed-base`` alone, so a
+case's recording is the same whichever process runs it, in whatever order, with or without ``--only``
+or ``--resume``); rows are appended to the CSV as they finish (``--resume`` skips the cases already there), and the table is
 printed at the end (also with ``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs
 are stored, and ``--rescore DIR`` scores them again under the current verdict rules in seconds (a change
 of carsway/diagnose/verdict.py needs no new simulation; any other change does).
@@ -91,6 +93,24 @@ def case_list(n: int, kinds=None, seed0: int = 1000) -> list[tuple[str, int, obj
     return out if only is None else [c for c in out if c[0] in only or c[2] in only]
 
 
+def batch_plan(n: int, seed0: int = 1000) -> list[tuple[list, dict]]:
+    """The batches of the full suite of ``n`` cases from ``seed0``, each with the track its cases share.
+
+    Batches are ``BATCH`` consecutive cases of :func:`case_list`'s run order; batch ``j`` gets the ``j``-th
+    (level, slope) draw of ``default_rng(|seed0 - 1000|)`` and its first case's seed as the track
+    realisation.  Nothing here depends on which cases are still to run, so ``--only``, ``--resume``,
+    ``--reverse`` and a second process give every case the recording a single run from scratch gives it
+    (before this plan the track followed the batches as run, which two processes made differently).
+    """
+    full = case_list(n, None, seed0)
+    rng = np.random.default_rng(abs(seed0 - 1000))  # seed0 1000: as in the first runs
+    plan = []
+    for b in range(0, len(full), BATCH):
+        level, slope = float(np.exp(rng.uniform(np.log(0.6), np.log(1.8)))), float(rng.uniform(-0.3, 0.3))
+        plan.append((full[b:b + BATCH], {"level": level, "slope": slope, "seed": int(full[b][1])}))
+    return plan
+
+
 def _done(paths) -> set:
     return {c for q in paths if q.exists() for c in pd.read_csv(q, keep_default_na=False, na_values=[""])["case"]}
 
@@ -159,28 +179,27 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
         others=(), keep: Path | None = None, seed0: int = 1000) -> pd.DataFrame:
     base = twin_baseline("original")
     done = _done([out] if resume else []) | _done(others)
-    todo = [c for c in case_list(n_cases, only, seed0) if f"{c[0]}-{c[1]}" not in done]
+    wanted = {f"{k}-{s}" for k, s, _ in case_list(n_cases, only, seed0)} - done
+    plan = [([c for c in cases if f"{c[0]}-{c[1]}" in wanted], track) for cases, track in batch_plan(n_cases, seed0)]
+    plan = [(cases, track) for cases, track in plan if cases]
     if reverse:  # a second process working from the other end (with --others naming the first's CSV)
-        todo = todo[::-1]
+        plan = [(cases[::-1], track) for cases, track in plan[::-1]]
     prof = plateau_profile(SPEEDS_KMH, HOLD_S)
     config = DiagnoseConfig(sim_report_s=0.0)  # the report simulation draws figures only: not scored
-    rng = np.random.default_rng(abs(seed0 - 1000))  # the batches' track levels (seed0 1000: as in the first runs)
     code = code_version()
-    for b in range(0, len(todo), BATCH):
-        batch = todo[b:b + BATCH]
+    for batch, track in plan:
         if others:  # skip what a process working from the other end has finished meanwhile
             finished = _done(others)
             batch = [c for c in batch if f"{c[0]}-{c[1]}" not in finished]
             if not batch:
-                break
+                continue
         cases = [make_case(k, s, base, which=w) for k, s, w in batch]
-        # one track per batch: every case of the batch gets the batch's level and slope
-        level, slope = float(np.exp(rng.uniform(np.log(0.6), np.log(1.8)))), float(rng.uniform(-0.3, 0.3))
+        # one track per batch (batch_plan): every case of the batch gets the batch's level and slope
         for c in cases:
-            c["truth"].track.update({"level": level, "slope": slope})
+            c["truth"].track.update({"level": track["level"], "slope": track["slope"]})
         t0 = time.perf_counter()
         with blas_threads(1):
-            recs = simulate_cases(cases, prof, track_seed=int(batch[0][1]))
+            recs = simulate_cases(cases, prof, track_seed=track["seed"])
         t_sim = time.perf_counter() - t0
         for c, rec in zip(cases, recs):
             if others and c["truth"].case in _done(others):
