@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from carsway.model.params import STANDARD_GRAVITY_MPS2, VehicleParams
+from carsway.model.params import STANDARD_GRAVITY_MPS2, VehicleParams, param_range
 from carsway.recording import GpsTrack, Recording
 
 #: Channels of a twin recording (a typical 4-channel field test, study §2.1, §4).
@@ -286,6 +286,9 @@ def make_case(kind: str, seed: int, baseline: VehicleParams, channels=TWIN_CHANN
         d = which or PARAMETER_CASES[int(rng.integers(len(PARAMETER_CASES)))]
         u = baseline.uncertainty(d)
         f = (1 + u * rng.uniform(1.3, 1.8)) ** (1 if rng.random() < 0.5 else -1)
+        lo, hi = param_range(d)
+        if (lo is not None and baseline.get(d) * f < lo) or (hi is not None and baseline.get(d) * f > hi):
+            f = 1.0 / f  # the other way: creep reduction 0.665 moved up 1.7 uncertainties would pass 1
         p = p.replace(**{d: baseline.get(d) * f})
         values = {d: baseline.get(d) * f}
     elif kind in ("mechanism", "pair"):

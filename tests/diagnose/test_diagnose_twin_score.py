@@ -28,3 +28,21 @@ def test_the_table_counts_each_kind():
     assert tab.loc["mechanism", "wrong mis-set"] == "-"
     old = score_table([{k: v for k, v in r.items() if k != "mis_set"} for r in rows]).set_index("kind")
     assert old.loc["parameter", "wrong mis-set"] == "-"   # rows scored before the column
+
+
+def test_a_parameter_only_truth_stays_in_the_plausible_range():
+    """twin.make_case moves one file parameter by 1.3-1.8 stated uncertainties; where that leaves the
+    plausible range (creep reduction 0.665 up by 1.7 x 30 % is above 1: the fourth suite run's
+    parameter-6028 stopped on it) it moves the other way, by the same factor."""
+    from carsway.diagnose.twin import PARAMETER_CASES, make_case, twin_baseline
+    from carsway.model.params import param_range
+
+    base = twin_baseline("original")
+    for d in PARAMETER_CASES:
+        u = base.uncertainty(d)
+        for seed in range(40):
+            v = make_case("parameter", seed, base, which=d)["truth"].values[d]
+            lo, hi = param_range(d)
+            assert (lo is None or v >= lo) and (hi is None or v <= hi)
+            f = v / base.get(d)
+            assert 1 + 1.3 * u <= max(f, 1 / f) <= 1 + 1.8 * u
