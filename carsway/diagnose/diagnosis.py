@@ -42,7 +42,7 @@ from carsway.diagnose.refine import simulate_and_refine
 from carsway.diagnose.simbackend import NotSimulable, SimulationPredictor, simulation_available
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
-from carsway.diagnose.verdict import Verdict, decide, within_noise
+from carsway.diagnose.verdict import Verdict, decide, spectral_gain, within_noise
 from carsway.errors import CarswayError
 from carsway.model.param_files import load_vehicle
 from carsway.model.params import VehicleParams
@@ -172,11 +172,17 @@ class Diagnosis:
         dec = dict(self.decision)
         if "signature" not in dec and self.collapse is not None:   # stored before rule 8
             dec["signature"] = self.collapse.signature
-        if chans:  # with the current parameter count (fit.model_parameters)
-            for key in ("baseline", "retuned"):
-                dec[key] = dec[key] if dec[key] is None else recounted(dec[key], params, chans)
-            for key in ("candidates", "pairs"):
-                dec[key] = tuple(recounted(f, params, chans) for f in dec[key])
+        def count(f):  # with the current parameter count (fit.model_parameters)
+            return f if f is None or not chans else recounted(f, params, chans)
+
+        for key in ("baseline", "retuned"):
+            dec[key] = count(dec[key])
+        for key in ("candidates", "pairs"):
+            dec[key] = tuple(count(f) for f in dec[key])
+        simulated = dec["baseline"] is not None and dec["baseline"].backend == "simulation"
+        if "spectral_gain" not in dec and simulated and self.baseline is not None:   # stored before rule 10
+            dec["spectral_gain"] = spectral_gain(count(self.baseline), count(self.retuned),
+                                                 [count(f) for f in self.candidates])
         v = decide(**dec, params=params)
         final = v.best if v.best is not None else self.before
         # the report simulation drew the stored final, which the rules may replace: dropped

@@ -46,7 +46,7 @@ from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, s
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
 from carsway.diagnose.trackfit import profile_track
-from carsway.diagnose.verdict import decide
+from carsway.diagnose.verdict import decide, spectral_gain
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
 LOG_STEP = 0.4
@@ -473,9 +473,12 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         k = model_parameters(st, params, rec.channels)
         sim_pairs.append(_fit_result(st, th, {**ca.sd, **cb.sd}, chi2, n, k, float("nan"), rm, fs, stab, mask,
                                      "pair of the two best, simulated"))
+    # rule 10: the spectral stage's evidence that a mechanism is needed (re-tune and candidates fitted alike)
+    gain = spectral_gain(nuis, ref if ref is not nuis else None, cands)
     decision = {"baseline": before, "retuned": retuned, "candidates": tuple(sim_cands), "pairs": tuple(sim_pairs),
-                "mis_set": tuple(verdict.mis_set), "titles": dict(titles), "signature": sig}
-    v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params, signature=sig)
+                "mis_set": tuple(verdict.mis_set), "titles": dict(titles), "signature": sig, "spectral_gain": gain}
+    v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params, signature=sig,
+               spectral_gain=gain)
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
         notes.append(f"the simulation reordered the candidates: the spectral model preferred {spectral_best}")

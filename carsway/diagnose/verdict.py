@@ -10,7 +10,9 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    then: with the file's values within noise nothing is mis-set).
 2. **A named mechanism** only if all hold for the best candidate (lowest BIC):
    it improves on the re-tuned baseline by ``DELTA_BIC_NAME`` or more, its
-   held-out chi^2 per cell is lower than the re-tuned baseline's, it
+   held-out chi^2 per cell is lower than the re-tuned baseline's (where both
+   have one: the simulated baseline and re-tuned baseline have none, so a
+   decision made by simulation does not apply this test to singles), it
    *explains* the residual (fits within noise, or removes at least
    ``EXPLAINED_FRACTION`` of the excess chi^2 and leaves (almost) no finding), and
    it is *distinct*: the runner-up's BIC is at least ``DELTA_BIC_DISTINCT``
@@ -54,6 +56,20 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
 9. **Mis-set beside a name**: with a named mechanism, the mis-set parameters
    reported are those of the named structure's own fit, not the re-tuned
    baseline's (those explain the misfit without the mechanism).
+10. **Both models need it**: a mechanism named by the simulation keeps high or
+    moderate confidence only if the spectral model, too, needs a mechanism:
+    there the re-tuned baseline did not fit within noise and the best single
+    candidate improved on it by ``DELTA_BIC_NAME`` or more
+    (:func:`spectral_gain`).  In the simulation the candidates are fitted
+    (scan, design, valley line) but the re-tune is only simulated at the
+    spectral model's values, so a candidate can gain what a re-tune fitted
+    there would have gained; the spectral model fits both alike.  Otherwise
+    the name stays, with **low** confidence.  (Set looking at the fourth
+    suite run, seeds 6000-6103: parameter-6030, the carbody yaw inertia 15 %
+    high, was named "conicity" with high confidence - conicity 0.0286 where
+    the file says 0.021 - while the spectral model found conicity 41 worse
+    in BIC than its re-tuned baseline.  In the third run's 104 cases every
+    high or moderate name, all right, had a spectral gain of 22 or more.)
 
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
@@ -248,16 +264,49 @@ def _signature_checked(v: "Verdict", signature) -> "Verdict":
                    reasons=v.reasons + (why,))
 
 
+def reference(baseline, retuned):
+    """What rule 2 compares candidates with: the re-tuned baseline, or the baseline where re-tuning did not
+    improve the BIC."""
+    return retuned if retuned is not None and retuned.bic <= baseline.bic else baseline
+
+
+def spectral_gain(baseline, retuned, candidates) -> float:
+    """Rule 10's evidence: the BIC by which the best single candidate improves on :func:`reference`.
+
+    0 when the baseline or the re-tuned baseline fits within noise (no mechanism is needed), NaN when no
+    candidate was fitted.
+    """
+    if within_noise(baseline) or (retuned is not None and within_noise(retuned)):
+        return 0.0
+    bics = [c.bic for c in candidates if np.isfinite(c.bic)]
+    return float(reference(baseline, retuned).bic - min(bics)) if bics else float("nan")
+
+
+def _models_checked(v: "Verdict", gain) -> "Verdict":
+    """Rule 10: a name only the simulation needs gets low confidence."""
+    if gain is None or not np.isfinite(gain) or gain >= DELTA_BIC_NAME:
+        return v
+    if v.outcome != "mechanism" or v.confidence not in ("high", "moderate"):
+        return v
+    why = (f"the spectral model, which fits the re-tune and the candidates alike, does not need a mechanism "
+           f"(its best single candidate gains {gain:.1f} in BIC on its re-tuned baseline, under "
+           f"{DELTA_BIC_NAME:g}): in the simulation the candidates are fitted but the re-tune is not")
+    return replace(v, confidence="low", headline=v.headline + " (only the simulation needs it)",
+                   reasons=v.reasons + (why,))
+
+
 def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, params=None,
-           signature=None) -> Verdict:
+           signature=None, spectral_gain=None) -> Verdict:
     """Apply the rules of the module docstring to fitted structures (FitResult objects).
 
     ``params`` (the baseline vehicle) enables rule 4; without it a re-set file parameter can be named.
     ``signature`` (the collapse tests' summary of the baseline's residual,
-    :attr:`carsway.diagnose.collapse.CollapseResult.signature`) enables rule 8.
+    :attr:`carsway.diagnose.collapse.CollapseResult.signature`) enables rule 8.  ``spectral_gain``
+    (:func:`spectral_gain` of the spectral stage, for a decision made by simulation) enables rule 10.
     """
     v = _decide(baseline, retuned, candidates, pairs, mis_set, titles)
-    return _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
+    v = _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
+    return _models_checked(v, spectral_gain)
 
 
 def _own_mis_set(v: "Verdict", params) -> "Verdict":
@@ -282,12 +331,11 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
         # the yaw inertia 12 % low, had its simulated re-tune call contact.reference_amplitude_m "mis-set")
         return Verdict("nothing_missing", "nothing is missing: the baseline fits the recording within noise",
                        "high", best=baseline, reasons=("baseline within noise",))
-    ref = retuned if retuned is not None else baseline
-    if retuned is not None and baseline.bic < retuned.bic:
+    ref = reference(baseline, retuned)
+    if retuned is not None and ref is baseline:
         # the re-tune did not help (in this model): judge candidates against the baseline
         reasons.append("the re-tuned baseline is not better than the baseline; candidates are judged against "
                        "the baseline")
-        ref = baseline
     if retuned is not None and within_noise(retuned):
         ms = tuple(mis_set)
         if ms:

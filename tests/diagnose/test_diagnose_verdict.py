@@ -191,3 +191,29 @@ def test_a_mechanism_whose_signature_the_residual_lacks_is_named_with_low_confid
     assert any("signature" in r for r in v.reasons)
     assert decide(base, None, [good, other], signature=with_bogie).confidence in ("high", "moderate")
     assert decide(base, None, [good, other]).confidence in ("high", "moderate")   # no signature given: no rule 8
+
+
+def test_a_name_only_the_simulation_needs_gets_low_confidence():
+    """Rule 10 (verdict.py): the fourth suite run's parameter-6030 (carbody yaw inertia 15 % high) was named
+    "conicity", high, by the simulation, where the spectral model found conicity 41 worse in BIC than its
+    re-tuned baseline.  The name stays; the confidence is low."""
+    from carsway.diagnose.verdict import DELTA_BIC_NAME, spectral_gain
+
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    good = _fit((YawDamperUnloading(),), quiet.n_valid, 4, 1.0, quiet)
+    assert decide(base, None, [good]).confidence == "high"
+    for gain in (-41.3, 0.0, DELTA_BIC_NAME - 0.1):
+        v = decide(base, None, [good], spectral_gain=gain)
+        assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading",) and v.confidence == "low"
+        assert "only the simulation needs it" in v.headline and any("spectral model" in r for r in v.reasons)
+    for gain in (DELTA_BIC_NAME, 724.4, float("nan"), None):  # 724.4: the third run's mechanism-5033
+        assert decide(base, None, [good], spectral_gain=gain).confidence == "high"
+    # the spectral stage's gain: its reference is the better of baseline and re-tuned baseline
+    retuned = _fit((), 2 * loud.n_valid, 6, 2.0, loud)
+    assert spectral_gain(base, retuned, [good]) == retuned.bic - good.bic
+    assert spectral_gain(base, None, [good]) == base.bic - good.bic
+    assert np.isnan(spectral_gain(base, retuned, []))
+    # a spectral stage that fits within noise needs no mechanism: gain 0
+    assert spectral_gain(_fit((), 0.8 * quiet.n_valid, 2, 1.0, quiet), None, [good]) == 0.0
+    assert spectral_gain(base, _fit((), 0.8 * quiet.n_valid, 6, 1.0, quiet), [good]) == 0.0
