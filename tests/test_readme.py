@@ -63,3 +63,22 @@ def test_readme_fleet_tour_is_real(tmp_path):
     assert codes == 3, "the fleet run with one bad log exits 3 (partial)"
     quoted = [line for line in block if not line.startswith("$ ")]
     assert quoted == printed[-len(quoted):], "README fleet tour is out of date"
+
+
+def test_readme_formats_list_is_real():
+    """The README's `carsway formats` block is what the command prints with the README's install ([all]:
+    asammdf and npTDMS, whose readers the list showed without until stop 16)."""
+    import importlib.util
+
+    import pytest
+
+    missing = [m for m in ("asammdf", "nptdms") if importlib.util.find_spec(m) is None]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed: the README's install (.[all]) lists their readers")
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    section = readme.split("`carsway formats` lists the readers", 1)[1]
+    block = re.findall(r"```\n(.*?)\n```", section, flags=re.S)[0]
+    p = subprocess.run([str(Path(sys.executable).with_name("carsway")), "formats"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert block.splitlines() == p.stdout.splitlines(), "README formats list is out of date"
