@@ -8,9 +8,9 @@ one catalogue mechanism with random parameters, two at once, or a change outside
 simulated along a speed profile with plateaus at 100-200 km/h on a track whose level and slope differ
 from the assumed spectrum, with sensor noise and GPS jitter.  The diagnosis gets the scrubbed
 recording and the baseline vehicle file only.  Cases are simulated in batches sharing one track
-(:func:`batch_plan`: a case's batch and track follow from ``--cases`` and ``--seed-base`` alone, so a
-case's recording is the same whichever process runs it, in whatever order, with or without ``--only``
-or ``--resume``); rows are appended to the CSV as they finish (``--resume`` skips the cases already there), and the table is
+(:func:`batch_plan`: a case's batch and track follow from ``--cases`` and ``--seed-base`` alone, and a
+batch is always simulated whole, so a case's recording is the same whichever process runs it, in
+whatever order, with or without ``--only`` or ``--resume``); rows are appended to the CSV as they finish (``--resume`` skips the cases already there), and the table is
 printed at the end (also with ``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs
 are stored, and ``--rescore DIR`` scores them again under the current verdict rules in seconds (a change
 of carsway/diagnose/verdict.py needs no new simulation; any other change does).
@@ -180,20 +180,24 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
     base = twin_baseline("original")
     done = _done([out] if resume else []) | _done(others)
     wanted = {f"{k}-{s}" for k, s, _ in case_list(n_cases, only, seed0)} - done
-    plan = [([c for c in cases if f"{c[0]}-{c[1]}" in wanted], track) for cases, track in batch_plan(n_cases, seed0)]
-    plan = [(cases, track) for cases, track in plan if cases]
+    # every batch is simulated whole, also when only some of its cases are still to run: its members share
+    # the smallest internal step any of them needs (carsway.model.simulation._step_limit), so a part of a
+    # batch can be simulated with another step and give other recordings
+    plan = [(cases, [c for c in cases if f"{c[0]}-{c[1]}" in wanted], track)
+            for cases, track in batch_plan(n_cases, seed0)]
+    plan = [(cases, todo, track) for cases, todo, track in plan if todo]
     if reverse:  # a second process working from the other end (with --others naming the first's CSV)
-        plan = [(cases[::-1], track) for cases, track in plan[::-1]]
+        plan = [(cases, todo[::-1], track) for cases, todo, track in plan[::-1]]
     prof = plateau_profile(SPEEDS_KMH, HOLD_S)
     config = DiagnoseConfig(sim_report_s=0.0)  # the report simulation draws figures only: not scored
     code = code_version()
-    for batch, track in plan:
+    for whole, batch, track in plan:
         if others:  # skip what a process working from the other end has finished meanwhile
             finished = _done(others)
             batch = [c for c in batch if f"{c[0]}-{c[1]}" not in finished]
             if not batch:
                 continue
-        cases = [make_case(k, s, base, which=w) for k, s, w in batch]
+        cases = [make_case(k, s, base, which=w) for k, s, w in whole]
         # one track per batch (batch_plan): every case of the batch gets the batch's level and slope
         for c in cases:
             c["truth"].track.update({"level": track["level"], "slope": track["slope"]})
@@ -201,7 +205,8 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
         with blas_threads(1):
             recs = simulate_cases(cases, prof, track_seed=track["seed"])
         t_sim = time.perf_counter() - t0
-        for c, rec in zip(cases, recs):
+        by_name = {c["truth"].case: (c, rec) for c, rec in zip(cases, recs)}
+        for c, rec in (by_name[f"{k}-{s}"] for k, s, _ in batch):
             if others and c["truth"].case in _done(others):
                 continue  # the process from the other end diagnosed it while this batch was simulated
             if save is not None:

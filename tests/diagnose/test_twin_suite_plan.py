@@ -37,23 +37,36 @@ def test_the_plan_is_a_function_of_the_case_count_and_seed_base_only(suite):
     assert a == b
 
 
-def test_run_gives_a_filtered_or_reversed_suite_the_full_suites_tracks(suite, monkeypatch, tmp_path):
-    """run() with --only, --reverse or cases already done: every case simulated on its batch_plan track."""
-    seen = {}
-
-    def fake_simulate(cases, profile, track_seed):
-        for c in cases:
-            seen[c["truth"].case] = (c["truth"].track["level"], c["truth"].track["slope"], track_seed)
-        raise _Stop
+def test_run_simulates_whole_plan_batches_on_their_tracks(suite, monkeypatch, tmp_path):
+    """run() with --only, --reverse or cases already done simulates every batch of batch_plan whole, on its
+    track: a batch's members share the smallest internal step any of them needs, so a part of a batch can
+    give other recordings (measured for mechanism-6033 of the fourth run: up to 0.10 m/s^2 in a bogie channel
+    of 0.25 m/s^2 rms, alone against in its batch of 8)."""
+    calls = []
 
     class _Stop(Exception):
         pass
 
-    full = {n: (t["level"], t["slope"], t["seed"]) for n, t in _tracks(suite.batch_plan(104, 6000)).items()}
+    def fake_simulate(cases, profile, track_seed):
+        calls.append(({c["truth"].case: (c["truth"].track["level"], c["truth"].track["slope"]) for c in cases},
+                      track_seed))
+        raise _Stop
+
+    plan = {frozenset(f"{k}-{s}" for k, s, _ in cases): track for cases, track in suite.batch_plan(104, 6000)}
     monkeypatch.setattr(suite, "simulate_cases", fake_simulate)
-    for kwargs in ({"only": ["null"]}, {"reverse": True}, {"only": ["bump_stop", "parameter"], "reverse": True}):
+    done = tmp_path / "done.csv"
+    first = sorted(next(iter(plan)))[0]
+    suite.pd.DataFrame({"case": [first]}).to_csv(done, index=False)
+    for kwargs in ({"only": ["null"]}, {"reverse": True}, {"only": ["bump_stop", "parameter"], "reverse": True},
+                   {"others": [done]}):
         with pytest.raises(_Stop):
             suite.run(104, tmp_path / "rows.csv", resume=False, seed0=6000, **kwargs)
-    assert seen and all(seen[n] == full[n] for n in seen)
-    # the first batch simulated by --only null holds null cases only
-    assert any(n.startswith("null-") for n in seen)
+    assert len(calls) == 4
+    for members, seed in calls:
+        track = plan[frozenset(members)]          # a whole batch of the plan ...
+        assert seed == track["seed"]              # ... on its track
+        assert all(v == (track["level"], track["slope"]) for v in members.values())
+    # --only null simulates the first batch holding a null case, with the batch's other cases
+    assert any(n.startswith("null-") for n in calls[0][0]) and len(calls[0][0]) == suite.BATCH
+    # the first batch, one case of it done elsewhere: still simulated whole
+    assert first in calls[3][0] and len(calls[3][0]) == suite.BATCH
