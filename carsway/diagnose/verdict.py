@@ -69,7 +69,8 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     high, was named "conicity" with high confidence - conicity 0.0286 where
     the file says 0.021 - while the spectral model found conicity 41 worse
     in BIC than its re-tuned baseline.  In the third run's 104 cases every
-    high or moderate name, all right, had a spectral gain of 22 or more.)
+    high or moderate name, each a mechanism the truth had, had a spectral
+    gain of 22 or more.)
 
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
