@@ -11,9 +11,10 @@ recording and the baseline vehicle file only.  Cases are simulated in batches sh
 (:func:`batch_plan`: a case's batch and track follow from ``--cases`` and ``--seed-base`` alone, and a
 batch is always simulated whole, so a case's recording is the same whichever process runs it, in
 whatever order, with or without ``--only`` or ``--resume``); rows are appended to the CSV as they
-finish (``--resume`` skips the cases already there), and the table is printed at the end (also with ``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs
-are stored, and ``--rescore DIR`` scores them again under the current verdict rules in seconds (a change
-of carsway/diagnose/verdict.py needs no new simulation; any other change does).
+finish (``--resume`` skips the cases already there), and the table is printed at the end (also with
+``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs are stored, and ``--rescore DIR``
+scores them again under the current verdict rules in seconds (a change of carsway/diagnose/verdict.py
+needs no new simulation; any other change does).
 """
 
 from __future__ import annotations
