@@ -24,7 +24,6 @@ from carsway import __version__
 from carsway.channels import channels_of, parse_channel
 from carsway.errors import AnalysisError, IngestError
 from carsway.outputs import write_json_atomic, write_parquet_atomic
-from carsway.recording import QualityFinding
 from carsway.signal import criteria, dominant, episodes, spectra, sperling
 from carsway.analysis.comfort import channel_comfort, comfort_summary
 

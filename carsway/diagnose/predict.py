@@ -26,7 +26,7 @@ from carsway.diagnose.catalogue.base import Mechanism, ParamSpec
 from carsway.diagnose.config import DiagnoseConfig
 from carsway.diagnose.features import FeatureSet, model_features
 from carsway.diagnose.sensors import SensorLayout
-from carsway.diagnose.stochastic import ModelSpec, SensorModel, TrackInput, baseline_spec, respond
+from carsway.diagnose.stochastic import ModelSpec, TrackInput, baseline_spec, respond
 from carsway.model.params import VehicleParams, param_range
 
 #: Bounds of the nuisance parameters.

@@ -38,7 +38,7 @@ from functools import lru_cache
 import numpy as np
 
 from carsway.errors import ParameterError
-from carsway.model.elements import Assembly, Attachment, Creep, DofStiffness, Maxwell
+from carsway.model.elements import Assembly, Attachment, Creep, DofStiffness
 from carsway.model.params import VehicleParams
 from carsway.model.vehicle import (
     BOGIES,

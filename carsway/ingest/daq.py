@@ -48,10 +48,10 @@ from carsway.ingest.columns import (
     recognise_channel,
     speed_to_mps,
 )
-from carsway.ingest.common import merge_metadata, recording_from_columns, track_from_columns
+from carsway.ingest.common import recording_from_columns, track_from_columns
 from carsway.ingest.registry import GpsLog, ReadOptions
 from carsway.ingest.timebase import GAP_FACTOR, TimeAxis
-from carsway.recording import QualityFinding, Recording
+from carsway.recording import QualityFinding
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,6 @@ from carsway.errors import ParameterError
 from carsway.model.contact import contact_law
 from carsway.model.creep import polach_forces, she_saturation
 from carsway.model.elements import Attachment
-from carsway.model.params import VehicleParams
 from carsway.model.vehicle import (
     BOGIES,
     DOF_SETS,

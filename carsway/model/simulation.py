@@ -33,7 +33,7 @@ from carsway.model.nonlinear import PRESCRIBED_DOFS, NonlinearModel
 from carsway.model.param_files import load_vehicle
 from carsway.model.params import STANDARD_GRAVITY_MPS2, VehicleParams
 from carsway.model.speed_profile import SpeedProfile
-from carsway.model.vehicle import BOGIES, WHEELSETS, bogie_x, build_assembly, wheelset_x
+from carsway.model.vehicle import BOGIES, WHEELSETS, bogie_x, build_assembly
 from carsway.model.elements import Attachment
 
 #: Synthesised tracks are this long (or a multiple): the same seed gives the same track for any duration.

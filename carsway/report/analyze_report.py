@@ -16,7 +16,7 @@ import numpy as np
 
 from carsway.analysis.result import AnalysisResult
 from carsway.channels import channels_of
-from carsway.report.html import SPERLING_LIMIT, Section, envelope, figure_png, fmt, new_figure, write_report
+from carsway.report.html import SPERLING_LIMIT, Section, envelope, figure_png, new_figure, write_report
 
 KMH = 3.6
 

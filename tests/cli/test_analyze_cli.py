@@ -1,7 +1,6 @@
 """carsway analyze / report / formats through CliRunner and as real subprocesses."""
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path

@@ -1,7 +1,6 @@
 """Features: band statistics against Monte Carlo, speed bins, unusable windows, gaps."""
 
 import numpy as np
-import pytest
 
 from diagnose_helpers import gaussian_signal, lorentz, recording
 

@@ -1,6 +1,5 @@
 """Shared ingest helpers: column recognition, units, time parsing, the uniform grid, mapping files."""
 
-import warnings
 
 import numpy as np
 import pandas as pd

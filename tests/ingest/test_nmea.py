@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from carsway.errors import DataQualityWarning, IngestError
+from carsway.errors import DataQualityWarning
 from carsway.ingest import GpsLog, detect_format, read_log
 from carsway.units import KNOT_MPS
 

@@ -1,12 +1,11 @@
 """The reader registry: every built-in format is listed, detection is by content, sniffers never raise."""
 
-import numpy as np
 import pytest
 
 from carsway.ingest import detect_format, get_reader, readers
 from carsway.ingest.registry import SNIFF_BYTES, _MISSING
 
-from ingest_helpers import DATA, nmea, write_csv
+from ingest_helpers import nmea, write_csv
 
 BUILTIN = {"csv", "parquet", "nmea", "gpx", "sensorlogger", "phyphox"}
 

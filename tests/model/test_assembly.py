@@ -1,6 +1,5 @@
 """Element assembly: kinematic (Klingel) checks, 42- vs 17-DOF, explicit 17-DOF equations of the notes."""
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -14,7 +14,6 @@ have; it is not fitted (docs/diagnose.md).
 
 from __future__ import annotations
 
-import numpy as np
 
 from carsway.channels import parse_channel
 from carsway.diagnose.catalogue.base import Mechanism, ParamSpec, score

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 from carsway.model.wheelrail.presets import rail_60e1_profile, s1002_profile, worn_s1002_profile
 

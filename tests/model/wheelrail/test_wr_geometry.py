@@ -6,7 +6,6 @@ import pytest
 from carsway.errors import ParameterError
 from carsway.model.contact_table import ContactTable
 from carsway.model.wheelrail import Profile, TrackSetup, contact_geometry, equivalent_conicity
-from carsway.model.wheelrail.presets import s1002_profile
 
 
 def arc_rail(radius_mm=300.0, half_mm=30.0):
