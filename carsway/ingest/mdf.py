@@ -30,6 +30,7 @@ from __future__ import annotations
 import gc
 import importlib.util
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -75,13 +76,19 @@ def _collect_quietly() -> None:
         sys.unraisablehook = hook
 
 
-def _open(path: Path):
+def _open(path: Path, scratch: str):
+    """``MDF(path)``, its scratch copies in ``scratch``.
+
+    asammdf copies an unfinalised MDF4 file (``UnFinMF``) into a temporary folder to finalise it
+    in place, and leaves the copy behind when the read fails; a folder of our own that the caller
+    removes leaves nothing in the system's temporary directory.
+    """
     from asammdf import MDF
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return MDF(path)
+            return MDF(path, temporary_folder=scratch)
     except MemoryError:
         raise
     except Exception as exc:  # asammdf raises many types for corrupt files
@@ -223,7 +230,12 @@ def read_mdf_log(path, options: ReadOptions | None = None):
 
 
 def _read(path: Path, options: ReadOptions, source: str):
-    mdf = _open(path)
+    with tempfile.TemporaryDirectory(prefix="carsway-mdf-", ignore_cleanup_errors=True) as scratch:
+        return _read_open(path, options, source, scratch)
+
+
+def _read_open(path: Path, options: ReadOptions, source: str, scratch: str):
+    mdf = _open(path, scratch)
     try:
         findings: list = []
         start = _start_utc(mdf, source, findings)

@@ -181,3 +181,27 @@ def test_garbage_after_the_magic_and_sniff(tmp_path):
     p.write_bytes(b"MDF     4.10    " + bytes(range(256)) * 40)
     with pytest.raises(IngestError, match="not a readable MDF"):
         read_mdf_log(p)
+
+
+def test_a_failed_or_unfinalised_read_leaves_nothing_in_the_temporary_directory(tmp_path, monkeypatch):
+    # asammdf copies an unfinalised MDF4 file ("UnFinMF", flags set) into the temporary folder
+    # and, when the read fails, leaves the copy there: 51 "<hex>_bad.mf4" files had piled up
+    # in /tmp from this suite's garbage-file test before the reader gave it a folder of its own.
+    import tempfile
+
+    system_tmp = tmp_path / "system-tmp"
+    system_tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(system_tmp))
+    bad = tmp_path / "bad.mf4"
+    bad.write_bytes(b"MDF     4.10    " + bytes(range(256)) * 40)
+    with pytest.raises(IngestError):
+        read_mdf_log(bad)
+    good = _save(tmp_path / "good.mf4", [[Signal(np.sin(_t()), _t(), name="acc_y", unit="m/s^2")]])
+    data = bytearray(good.read_bytes())
+    data[0:8] = b"UnFinMF "
+    data[60:62] = (1).to_bytes(2, "little")  # IDBLOCK id_unfin_flags: the logger did not finalise
+    unfin = tmp_path / "unfin.mf4"
+    unfin.write_bytes(bytes(data))
+    rec = _read(unfin)
+    assert rec.channels
+    assert list(system_tmp.iterdir()) == []
