@@ -234,6 +234,9 @@ class Diagnosis:
             "final": fr(self.final),
             "before": fr(self.before),
             "sensitivity": None if self.sensitivity is None else self.sensitivity.to_dict(),
+            # the evidence of rules 10 and 11 for a name made by simulation (verdict.py)
+            "checks": {"spectral_gain": (self.decision or {}).get("spectral_gain"),
+                       "challenge": (self.decision or {}).get("challenge")},
             "mis_set": list(self.verdict.mis_set),
             "speed_bins": [] if rec is None else [b.to_dict() for b in rec.bins],
             "channels": [] if rec is None else list(rec.channels),
@@ -430,7 +433,7 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         say("time simulation of the candidates")
         t = time.perf_counter()
         res = simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, cands, pairs, titles,
-                                  notes, sim=sim, sig=col0.signature)
+                                  notes, sim=sim, sig=col0.signature, retune_names=tuple(top))
         if res is not None:
             verdict, before, final, sim_cands, sim_pairs, decision = res
         timings["simulation"] = time.perf_counter() - t

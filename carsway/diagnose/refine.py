@@ -46,7 +46,8 @@ from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, s
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
 from carsway.diagnose.trackfit import profile_track
-from carsway.diagnose.verdict import decide, spectral_gain
+from carsway.diagnose.challenge import challenge
+from carsway.diagnose.verdict import challenge_wanted, decide, reference, spectral_gain
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
 LOG_STEP = 0.4
@@ -330,8 +331,11 @@ def _sensor_side(c) -> bool:
 
 
 def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, cands, pairs, titles, notes,
-                        sim: SimulationPredictor | None = None, sig: dict | None = None):
+                        sim: SimulationPredictor | None = None, sig: dict | None = None, retune_names=()):
     """Fit the chosen candidates by simulation and decide.
+
+    ``retune_names``: the re-tune's parameters (the spectral sensitivity ranking), which challenge a
+    confident name in rule 11 (:mod:`carsway.diagnose.challenge`).
 
     Returns ``(verdict, before, final, candidates, pairs, decision)`` or None without the simulation;
     ``decision`` holds what :func:`carsway.diagnose.verdict.decide` was given (``Diagnosis.decision``).
@@ -479,12 +483,25 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
                 "mis_set": tuple(verdict.mis_set), "titles": dict(titles), "signature": sig, "spectral_gain": gain}
     v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params, signature=sig,
                spectral_gain=gain)
+    checked_s = 0.0
+    if challenge_wanted(v):
+        # rule 11: the name once more, in a batch of its own on a second track, against a simulated re-tune
+        against = reference(before, retuned)
+        ch = challenge(sim, rec, config, mask, params, against, v.best, retune_names)
+        decision["challenge"] = ch
+        checked_s = ch["simulated_s"]
+        v = decide(**decision, params=params)
+        notes.append(f"second-track check (rule 11): {ch['named']} has a BIC lower by {ch['gain']:.1f} than the "
+                     f"{'re-tuned baseline' if against is retuned else 'baseline'}"
+                     + (f" and by {ch['margin']:.1f} than the best of {ch['items'] - 2} simulated re-tunes "
+                        f"({ch['parameter']} {ch['x']:+g} u)" if np.isfinite(ch["margin"]) else
+                        " (no re-tune parameter to set against it)"))
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
         notes.append(f"the simulation reordered the candidates: the spectral model preferred {spectral_best}")
     v = replace(v, reasons=v.reasons + tuple(f"spectral: {r}" for r in verdict.reasons))
     final = v.best if v.best is not None else before
-    notes.append(f"time simulation: {sim.member_seconds + dsim.member_seconds:.0f} s simulated "
+    notes.append(f"time simulation: {sim.member_seconds + dsim.member_seconds + checked_s:.0f} s simulated "
                  f"({dsim.n_evals} scan/design variants in {len(design_bins)} speed bins, {sim.n_evals} models "
                  f"in {len(sim.bins)} speed bins)")
     return v, before, final, sim_cands, sim_pairs, decision

@@ -71,6 +71,15 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     in BIC than its re-tuned baseline.  In the third run's 104 cases every
     high or moderate name, each a mechanism the truth had, had a spectral
     gain of 22 or more.)
+11. **Against a simulated re-tune, on a second track**: a name made by simulation keeps high or moderate
+    confidence only if, simulated once more in one batch on another track realisation
+    (:mod:`carsway.diagnose.challenge`), it improves by ``DELTA_BIC_NAME`` or more on the reference and
+    on every challenger - the reference with one re-tune parameter moved up to two stated
+    uncertainties.  Otherwise the name stays, with **low** confidence, and the reason gives the
+    challenger.  Rule 10 compares with the spectral model's re-tune; this rule fits a re-tune in the
+    simulation itself (coarsely: a grid), and so also catches a re-tune the spectral model missed
+    (fourth suite run: parameter-6025, yaw inertia 17 % high, "conicity" high; the spectral re-tune had
+    left the yaw inertia at the file's value).
 
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
@@ -297,17 +306,43 @@ def _models_checked(v: "Verdict", gain) -> "Verdict":
 
 
 def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, params=None,
-           signature=None, spectral_gain=None) -> Verdict:
+           signature=None, spectral_gain=None, challenge=None) -> Verdict:
     """Apply the rules of the module docstring to fitted structures (FitResult objects).
 
     ``params`` (the baseline vehicle) enables rule 4; without it a re-set file parameter can be named.
     ``signature`` (the collapse tests' summary of the baseline's residual,
     :attr:`carsway.diagnose.collapse.CollapseResult.signature`) enables rule 8.  ``spectral_gain``
-    (:func:`spectral_gain` of the spectral stage, for a decision made by simulation) enables rule 10.
+    (:func:`spectral_gain` of the spectral stage, for a decision made by simulation) enables rule 10,
+    ``challenge`` (:func:`carsway.diagnose.challenge.challenge` of the name) rule 11.
     """
     v = _decide(baseline, retuned, candidates, pairs, mis_set, titles)
     v = _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
-    return _models_checked(v, spectral_gain)
+    return _challenge_checked(_models_checked(v, spectral_gain), challenge)
+
+
+def challenge_wanted(v: "Verdict") -> bool:
+    """Rule 11 applies: a name with high or moderate confidence (the simulation stage then runs the check)."""
+    return v.outcome == "mechanism" and v.best is not None and v.confidence in ("high", "moderate")
+
+
+def _challenge_checked(v: "Verdict", ch) -> "Verdict":
+    """Rule 11: a name that does not hold against a simulated re-tune on a second track gets low confidence."""
+    if not ch or not challenge_wanted(v) or ch.get("named") != v.best.key:
+        return v
+    why = []
+    if not ch["gain"] >= DELTA_BIC_NAME:
+        why.append(f"on a second track realisation it improves on the reference by {ch['gain']:.1f} in BIC, "
+                   f"under {DELTA_BIC_NAME:g}")
+    if np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME:
+        why.append(f"re-tuning {ch['parameter']} by {ch['x']:+g} stated uncertainties fits "
+                   f"{'better' if ch['margin'] < 0 else 'about as well'} there (BIC {abs(ch['margin']):.1f} "
+                   f"{'below' if ch['margin'] < 0 else 'above'} the name's, under {DELTA_BIC_NAME:g} above)")
+    if not why:
+        return v
+    return replace(v, confidence="low", headline=v.headline + " (a simulated re-tune fits about as well)"
+                   if np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME
+                   else v.headline + " (not confirmed on a second track realisation)",
+                   reasons=v.reasons + ("; ".join(why),))
 
 
 def _own_mis_set(v: "Verdict", params) -> "Verdict":

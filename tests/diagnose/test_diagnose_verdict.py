@@ -217,3 +217,37 @@ def test_a_name_only_the_simulation_needs_gets_low_confidence():
     # a spectral stage that fits within noise needs no mechanism: gain 0
     assert spectral_gain(_fit((), 0.8 * quiet.n_valid, 2, 1.0, quiet), None, [good]) == 0.0
     assert spectral_gain(base, _fit((), 0.8 * quiet.n_valid, 6, 1.0, quiet), [good]) == 0.0
+
+
+def test_a_name_a_simulated_re_tune_matches_on_a_second_track_gets_low_confidence():
+    """Rule 11 (verdict.py, carsway.diagnose.challenge): the fourth suite run's parameter-6025 (carbody yaw
+    inertia 17 % high) was named "conicity", high; simulated again on track seed 1 beside the reference with
+    the yaw inertia moved by +2 stated uncertainties, the challenger was 335.5 lower in BIC than the name
+    (the stored diagnosis, /tmp/rep/chal_check.py).  The name stays; the confidence is low."""
+    from carsway.diagnose.verdict import DELTA_BIC_NAME
+
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    good = _fit((YawDamperUnloading(),), quiet.n_valid, 4, 1.0, quiet)
+
+    def check(gain, margin, named="yaw_damper_unloading"):
+        return {"named": named, "gain": gain, "margin": margin, "parameter": "carbody.yaw_inertia_kgm2",
+                "x": 2.0, "seed": 1, "items": 18}
+
+    v = decide(base, None, [good], challenge=check(81.9, -335.5))
+    assert v.named == ("yaw_damper_unloading",) and v.confidence == "low"
+    assert "re-tune fits about as well" in v.headline
+    assert any("carbody.yaw_inertia_kgm2 by +2 stated uncertainties fits better" in r for r in v.reasons)
+    v = decide(base, None, [good], challenge=check(81.9, DELTA_BIC_NAME - 0.1))
+    assert v.confidence == "low" and any("about as well" in r for r in v.reasons)
+    # the gain on the reference must hold on the second track too
+    v = decide(base, None, [good], challenge=check(DELTA_BIC_NAME - 0.1, float("nan")))
+    assert v.confidence == "low" and "not confirmed on a second track realisation" in v.headline
+    # held on both counts; a check made for another name, or none, changes nothing
+    for ch in (check(DELTA_BIC_NAME, DELTA_BIC_NAME), check(99.4, float("nan")), check(1.0, -5.0, "conicity"),
+               None, {}):
+        assert decide(base, None, [good], challenge=ch).confidence == "high"
+    # a low-confidence name is not made lower, nor given a second reason
+    tie = _fit((Conicity(),), quiet.n_valid + 2.0, 4, 1.0, quiet)
+    low = decide(base, None, [good, tie])
+    assert decide(base, None, [good, tie], challenge=check(1.0, -5.0)).reasons == low.reasons

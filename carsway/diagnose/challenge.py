@@ -1,0 +1,91 @@
+"""Rule 11's check: a name made by simulation against a re-tune fitted by simulation, on a second track.
+
+In the simulation stage (:mod:`carsway.diagnose.refine`) the candidates are fitted (scan, local design,
+valley line) while the re-tuned baseline is only simulated at the spectral model's values.  A candidate
+can then win by what a re-tune fitted in the simulation would have gained: the fourth twin-suite run
+(seeds 6000-6103) named "conicity" with high confidence on two recordings whose only error was a carbody
+yaw inertia 15-17 % above the file's value - both lower the speed at which the kinematic frequency meets
+the carbody yaw frequency.  And the simulated features carry the noise of one track realisation: on the
+branch ``sim-retune2`` a wrong parameter beat the true one at its true value by 43 in chi^2 on one
+realisation and lost by 5 on the next.
+
+So before a name made by simulation keeps high or moderate confidence it is checked once more, in one
+batch of its own on a second track realisation (the configuration's seed plus ``SEED_OFFSET``):
+
+* the reference it was named against (:func:`carsway.diagnose.verdict.reference`, as simulated);
+* the named structure at its fitted values;
+* the challengers: the reference with one of the re-tune's parameters (the spectral sensitivity ranking,
+  :func:`carsway.diagnose.retune.sensitivity`) set to ``file value * (1 + u)^x`` for ``x`` in
+  ``STEPS`` stated uncertainties (inside the re-tune's bounds ``value (1 +- 2u)^+-1``).  A grid, not a
+  fit: its best point is an upper bound of what a re-tune fitted there would reach.
+
+One batch, so every item shares one internal step (the batch's smallest; ``simulation._step_limit``)
+and one track realisation: the comparisons are like with like.  The verdict rule
+(:func:`carsway.diagnose.verdict.decide`, rule 11) reads the result: the named structure must improve
+on the reference and on every challenger by ``DELTA_BIC_NAME``.  The challengers only contest a name:
+a parameter is never reported mis-set from them (a grid point moved on a null recording's noise would
+be a false mis-set; the simulated re-tune of the branch ``sim-retune2`` gave three on sixteen nulls).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from carsway.diagnose.fit import model_parameters
+from carsway.diagnose.predict import Structure, retune_spec
+
+#: The second track realisation: the diagnosis configuration's seed plus this.
+SEED_OFFSET = 1
+#: Challenger values of each re-tune parameter, in stated uncertainties ``u`` on the scale ``(1 + u)^x``.
+STEPS = (-2.0, -1.0, 1.0, 2.0)
+
+
+def challengers(params, ref, names) -> list[tuple]:
+    """``(parameter, x, structure, theta)``: the reference with one parameter moved by ``x`` uncertainties."""
+    out = []
+    for d in names:
+        spec = retune_spec(params, d)
+        if spec is None:
+            continue
+        u, v0 = params.uncertainty(d), params.get(d)
+        st = Structure(mechanisms=ref.structure.mechanisms,
+                       retune=tuple(ref.structure.retune) + (() if d in ref.structure.retune else (d,)))
+        for x in STEPS:
+            th = dict(ref.theta)
+            th[f"retune.{d}"] = spec.clip(float(v0 * (1.0 + u) ** x))
+            out.append((d, x, st, th))
+    return out
+
+
+def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
+    """Simulate the reference, the named structure and the challengers in one batch on a second track.
+
+    ``sim`` is the stage's :class:`~carsway.diagnose.simbackend.SimulationPredictor` (its layout and speed
+    bins are kept, the seed is not).  Returns the BICs (``k`` by :func:`model_parameters`) that rule 11
+    reads: ``named``, ``gain`` (reference minus named), ``margin`` (best challenger minus named),
+    ``parameter`` and ``x`` of the best challenger, ``seed``, ``items`` (models simulated) and
+    ``simulated_s`` (vehicle motion simulated).
+    """
+    from carsway.diagnose.refine import _final_rows
+    from carsway.diagnose.simbackend import SimulationPredictor
+
+    cfg = replace(config, seed=config.seed + SEED_OFFSET)
+    sim2 = SimulationPredictor(params, sim.layout, rec, cfg, bins=sim.bins)
+    ch = challengers(params, ref, names)
+    items = [(ref.structure, ref.theta), (named.structure, named.theta)] + [(st, th) for _, _, st, th in ch]
+    rows = _final_rows(sim2, rec, cfg, mask, items)
+
+    def bic(row, st):
+        return row[2] + model_parameters(st, params, rec.channels) * np.log(max(row[3], 2))
+
+    b_ref, b_named = bic(rows[0], ref.structure), bic(rows[1], named.structure)
+    b_ch = [bic(r, c[2]) for r, c in zip(rows[2:], ch)]
+    i = int(np.argmin(b_ch)) if b_ch else -1
+    return {"named": named.key, "seed": cfg.seed, "items": len(items), "simulated_s": float(sim2.member_seconds),
+            "reference_bic": float(b_ref),
+            "named_bic": float(b_named), "gain": float(b_ref - b_named),
+            "margin": float(b_ch[i] - b_named) if b_ch else float("nan"),
+            "parameter": ch[i][0] if b_ch else None, "x": float(ch[i][1]) if b_ch else float("nan"),
+            "challenger_bic": float(b_ch[i]) if b_ch else float("nan")}
