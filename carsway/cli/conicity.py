@@ -163,7 +163,7 @@ def conicity(wheel, rail, wheel_right, rail_right, inclination, gauge, back_to_b
     write_json_atomic(out / "summary.json", summary)
 
     lines = [header.splitlines()[1],
-             f"equivalent conicity at 3 mm: " + ", ".join(f"{v:.3f} ({m})" for m, v in c3.items()),
+             "equivalent conicity at 3 mm: " + ", ".join(f"{v:.3f} ({m})" for m, v in c3.items()),
              "amplitude_mm  " + "  ".join(f"{m:>10}" for m in method_list)]
     for i, a in enumerate(con.amplitude_m):
         lines.append(f"{a * 1e3:12.2f}  " + "  ".join(f"{con.conicity[m][i]:10.4f}" for m in method_list))

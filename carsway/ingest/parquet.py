@@ -55,7 +55,7 @@ def _open(path: Path, streaming: bool = False):
         raise IngestError(f"{path}: not a readable Parquet file ({msg}); it may be truncated") from None
 
 
-def _file_metadata(pf) -> dict:
+def _file_metadata(pf, source: str) -> dict:
     meta = pf.schema_arrow.metadata or {}
     raw = meta.get(b"carsway")
     if not raw:
@@ -63,7 +63,8 @@ def _file_metadata(pf) -> dict:
     try:
         md = json.loads(raw)
     except (ValueError, UnicodeDecodeError):
-        warnings.warn(f"Parquet metadata b'carsway' is not JSON; ignored", DataQualityWarning)
+        warnings.warn(f"{source}: the Parquet key-value metadata 'carsway' is not JSON; ignored (carsway "
+                      "reads its settings from it: re-write the file or drop the key)", DataQualityWarning)
         return {}
     return md if isinstance(md, dict) else {}
 
@@ -120,7 +121,7 @@ def read_parquet_log(path, options: ReadOptions | None = None):
     path = Path(path)
     source = str(path)
     pf = _open(path)
-    md = _file_metadata(pf)
+    md = _file_metadata(pf, source)
     options = _options_from_metadata(md, options)
     names = pf.schema_arrow.names
     plan = plan_columns(names, options, source)
@@ -176,7 +177,7 @@ class ParquetSource(LogSource):
         super().__init__(path, reader, options)
         self.source = str(self.path)
         self.pf = _open(self.path, streaming=True)
-        md = _file_metadata(self.pf)
+        md = _file_metadata(self.pf, self.source)
         self.options = _options_from_metadata(md, options)
         self.plan = plan_columns(self.pf.schema_arrow.names, self.options, self.source)
         if not self.plan.has_accel:

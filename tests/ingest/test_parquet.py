@@ -104,3 +104,16 @@ def test_streaming_reads_in_batches(tmp_path, quiet, monkeypatch):
     src = open_log(p)
     sizes = [b.n_samples for b in src.blocks(2.0)]
     assert sizes == [2000] * 5
+
+
+def test_metadata_that_is_not_json_is_ignored_with_a_warning_naming_the_file(tmp_path):
+    from carsway.errors import DataQualityWarning
+
+    p = tmp_path / "bad-meta.parquet"
+    cols = write_log(p, dur=2.0)
+    table = pq.read_table(p).replace_schema_metadata({b"carsway": b"{vehicle: original"})
+    pq.write_table(table, p)
+    with pytest.warns(DataQualityWarning, match=r"bad-meta\.parquet: the Parquet key-value metadata 'carsway' is not JSON"):
+        rec = read_log(p, options=ReadOptions(accel_unit="m/s^2"))
+    assert np.array_equal(rec.channels["carbody_front_y"], cols["carbody_front_y"])
+    assert "vehicle" not in rec.metadata
