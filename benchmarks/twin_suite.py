@@ -14,7 +14,8 @@ whatever order, with or without ``--only`` or ``--resume``); rows are appended t
 finish (``--resume`` skips the cases already there), and the table is printed at the end (also with
 ``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs are stored, and ``--rescore DIR``
 scores them again under the current verdict rules in seconds (a change of carsway/diagnose/verdict.py
-needs no new simulation; any other change does).
+needs no new simulation; any other change does), but for rule 11's check of a confident name stored
+before that rule, which is simulated then (:func:`challenged`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import argparse
 import gzip
 import pickle
 import subprocess
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -154,10 +156,38 @@ def at_floor(diag, floor_db: float):
     return replace(diag, decision=dec, before=dec["baseline"])
 
 
+def challenged(diag, base):
+    """``diag`` with rule 11's check (:func:`carsway.diagnose.challenge.challenge`) made now, where its
+    verdict names a mechanism with high or moderate confidence and it was stored without that check.
+
+    The one part of a rescore that simulates (about 25-50 s a case).  The check's residual mask is rebuilt
+    from the stored maps (the cells valid in both the simulated reference and the spectral baseline),
+    which may differ from the run's in a cell whose model was unstable.
+    """
+    from carsway.diagnose.challenge import challenge
+    from carsway.diagnose.diagnosis import MAX_RETUNE
+    from carsway.diagnose.sensors import sensor_layout
+    from carsway.diagnose.simbackend import SimulationPredictor
+    from carsway.diagnose.verdict import challenge_wanted, reference
+
+    dec = diag.decision
+    if (not dec or "challenge" in dec or not challenge_wanted(diag.verdict) or diag.recording is None
+            or dec["baseline"] is None or dec["baseline"].backend != "simulation"):
+        return diag
+    ref = reference(dec["baseline"], dec["retuned"])
+    names = diag.sensitivity.top(MAX_RETUNE) if diag.sensitivity is not None else []
+    rec, cfg = diag.recording, diag.config
+    mask = ref.residuals.valid & (diag.baseline.residuals.valid if diag.baseline is not None else True)
+    sim = SimulationPredictor(base, sensor_layout(base, rec.channels, cfg.sensors), rec, cfg)
+    ch = challenge(sim, rec, cfg, mask, base, ref, diag.verdict.best, names)
+    return replace(diag, decision={**dec, "challenge": ch}).redecided(base)
+
+
 def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
     """Rows of the stored diagnoses of ``folder`` with the residual maps and the verdict made again by the
     current rules (:func:`at_floor`, at the run's floor or at ``floor_db``; the fitted values, and the
-    choices the run made from its maps - the speed bins scanned, the candidates simulated - stay)."""
+    choices the run made from its maps - the speed bins scanned, the candidates simulated - stay).  A
+    confident name stored without rule 11's check gets it now (:func:`challenged`, a simulation)."""
     base = twin_baseline("original")
     rows = []
     for q in sorted(folder.glob("*.pkl.gz")):
@@ -168,6 +198,12 @@ def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
             # the residual maps again by the current rules (significance, clusters), at the run's floor or another
             diag = at_floor(diag, diag.config.floor_db if floor_db is None else floor_db)
         diag = diag.redecided(base)
+        checked = challenged(diag, base)
+        if checked is not diag:
+            ch = checked.decision["challenge"]
+            print(f"  {kept['truth'].case}: rule 11 check simulated ({ch['named']}: gain {ch['gain']:.1f}, "
+                  f"margin {ch['margin']:.1f})", file=sys.stderr, flush=True)
+            diag = checked
         row = score(kept["truth"], diag)
         row["code"] = code_version() + " (re-decided" + ("" if floor_db is None else f", floor {floor_db:g} dB") + ")"
         rows.append(row)
@@ -275,7 +311,8 @@ def main() -> None:
                     help="CSVs of other processes running the same suite: their cases are skipped")
     ap.add_argument("--keep", type=Path, help="also store every diagnosis' decision inputs as <case>.pkl.gz here")
     ap.add_argument("--rescore", type=Path, help="the table of the diagnoses stored with --keep in this folder, "
-                    "their verdicts made again by the current rules (no simulation)")
+                    "their verdicts made again by the current rules (no simulation but rule 11's check of a "
+                    "confident name stored without it)")
     ap.add_argument("--rows", type=Path, help="with --rescore: also write the rescored rows to this (new) CSV")
     ap.add_argument("--floor-db", type=float, help="with --rescore: re-evaluate the stored fits at this "
                     "model-form floor first (an approximation: the values stay those fitted at the run's floor)")

@@ -70,3 +70,24 @@ def test_run_simulates_whole_plan_batches_on_their_tracks(suite, monkeypatch, tm
     assert any(n.startswith("null-") for n in calls[0][0]) and len(calls[0][0]) == suite.BATCH
     # the first batch, one case of it done elsewhere: still simulated whole
     assert first in calls[3][0] and len(calls[3][0]) == suite.BATCH
+
+
+def test_a_rescore_simulates_rule_11_only_for_a_confident_name_stored_without_it(suite, monkeypatch):
+    from types import SimpleNamespace
+
+    import carsway.diagnose.challenge as challenge_mod
+
+    def no_simulation(*a, **k):
+        raise AssertionError("challenge() simulated where the stored diagnosis needs no check")
+
+    monkeypatch.setattr(challenge_mod, "challenge", no_simulation)
+    sim_fit = SimpleNamespace(backend="simulation")
+    named = SimpleNamespace(outcome="mechanism", confidence="high", best=SimpleNamespace(key="conicity"))
+    for decision, verdict in (
+            ({"baseline": sim_fit, "challenge": {"named": "conicity"}}, named),   # checked when it ran
+            ({"baseline": sim_fit}, SimpleNamespace(outcome="mechanism", confidence="low", best=named.best)),
+            ({"baseline": sim_fit}, SimpleNamespace(outcome="unexplained", confidence="n/a", best=None)),
+            ({"baseline": SimpleNamespace(backend="spectral")}, named),          # named by the spectral model
+            ({}, named)):
+        diag = SimpleNamespace(decision=decision, verdict=verdict, recording=object())
+        assert suite.challenged(diag, base=None) is diag
