@@ -223,7 +223,7 @@ def test_a_name_a_simulated_re_tune_matches_on_a_second_track_gets_low_confidenc
     """Rule 11 (verdict.py, carsway.diagnose.challenge): the fourth suite run's parameter-6025 (carbody yaw
     inertia 17 % high) was named "conicity", high; simulated again on track seed 1 beside the reference with
     the yaw inertia moved by +2 stated uncertainties, the challenger was 335.5 lower in BIC than the name
-    (the stored diagnosis, /tmp/rep/chal_check.py).  The name stays; the confidence is low."""
+    (the stored diagnosis, benchmarks/twin_suite.py --rescore).  The name stays; the confidence is low."""
     from carsway.diagnose.verdict import DELTA_BIC_NAME
 
     quiet, loud = _maps()
