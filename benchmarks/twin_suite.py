@@ -158,7 +158,8 @@ def at_floor(diag, floor_db: float):
 
 def challenged(diag, base):
     """``diag`` with rule 11's check (:func:`carsway.diagnose.challenge.challenge`) made now, where its
-    verdict names a mechanism with high or moderate confidence and it was stored without that check.
+    verdict names a mechanism with high or moderate confidence and it was stored without that check (or
+    with the check of another name: the rescore's rules can choose another).
 
     The one part of a rescore that simulates (about 25-50 s a case).  The check's residual mask is rebuilt
     from the stored maps (the cells valid in both the simulated reference and the spectral baseline),
@@ -171,8 +172,9 @@ def challenged(diag, base):
     from carsway.diagnose.verdict import challenge_wanted, reference
 
     dec = diag.decision
-    if (not dec or "challenge" in dec or not challenge_wanted(diag.verdict) or diag.recording is None
-            or dec["baseline"] is None or dec["baseline"].backend != "simulation"):
+    if (not dec or not challenge_wanted(diag.verdict) or diag.recording is None or dec["baseline"] is None
+            or dec["baseline"].backend != "simulation"
+            or (dec.get("challenge") or {}).get("named") == diag.verdict.best.key):   # checked when it ran
         return diag
     ref = reference(dec["baseline"], dec["retuned"])
     names = diag.sensitivity.top(MAX_RETUNE) if diag.sensitivity is not None else []
