@@ -339,10 +339,9 @@ def _challenge_checked(v: "Verdict", ch) -> "Verdict":
                    f"{'below' if ch['margin'] < 0 else 'above'} the name's, under {DELTA_BIC_NAME:g} above)")
     if not why:
         return v
-    return replace(v, confidence="low", headline=v.headline + " (a simulated re-tune fits about as well)"
-                   if np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME
-                   else v.headline + " (not confirmed on a second track realisation)",
-                   reasons=v.reasons + ("; ".join(why),))
+    matched = np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME
+    tag = " (a simulated re-tune fits about as well)" if matched else " (not confirmed on a second track realisation)"
+    return replace(v, confidence="low", headline=v.headline + tag, reasons=v.reasons + ("; ".join(why),))
 
 
 def _own_mis_set(v: "Verdict", params) -> "Verdict":
