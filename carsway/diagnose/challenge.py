@@ -81,11 +81,12 @@ def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
         return row[2] + model_parameters(st, params, rec.channels) * np.log(max(row[3], 2))
 
     b_ref, b_named = bic(rows[0], ref.structure), bic(rows[1], named.structure)
-    b_ch = [bic(r, c[2]) for r, c in zip(rows[2:], ch)]
-    i = int(np.argmin(b_ch)) if b_ch else -1
-    return {"named": named.key, "seed": cfg.seed, "items": len(items), "simulated_s": float(sim2.member_seconds),
-            "reference_bic": float(b_ref),
-            "named_bic": float(b_named), "gain": float(b_ref - b_named),
-            "margin": float(b_ch[i] - b_named) if b_ch else float("nan"),
-            "parameter": ch[i][0] if b_ch else None, "x": float(ch[i][1]) if b_ch else float("nan"),
-            "challenger_bic": float(b_ch[i]) if b_ch else float("nan")}
+    out = {"named": named.key, "seed": cfg.seed, "items": len(items), "simulated_s": float(sim2.member_seconds),
+           "reference_bic": float(b_ref), "named_bic": float(b_named), "gain": float(b_ref - b_named),
+           "margin": float("nan"), "parameter": None, "x": float("nan"), "challenger_bic": float("nan")}
+    if ch:
+        b_ch = [bic(r, c[2]) for r, c in zip(rows[2:], ch)]
+        i = int(np.argmin(b_ch))
+        out.update(margin=float(b_ch[i] - b_named), parameter=ch[i][0], x=float(ch[i][1]),
+                   challenger_bic=float(b_ch[i]))
+    return out

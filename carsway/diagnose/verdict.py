@@ -330,16 +330,16 @@ def _challenge_checked(v: "Verdict", ch) -> "Verdict":
     if not ch or not challenge_wanted(v) or ch.get("named") != v.best.key:
         return v
     why = []
+    matched = np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME   # a challenger fits as well
     if not ch["gain"] >= DELTA_BIC_NAME:
         why.append(f"on a second track realisation it improves on the reference by {ch['gain']:.1f} in BIC, "
                    f"under {DELTA_BIC_NAME:g}")
-    if np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME:
+    if matched:
         why.append(f"re-tuning {ch['parameter']} by {ch['x']:+g} stated uncertainties fits "
                    f"{'better' if ch['margin'] < 0 else 'about as well'} there (BIC {abs(ch['margin']):.1f} "
                    f"{'below' if ch['margin'] < 0 else 'above'} the name's, under {DELTA_BIC_NAME:g} above)")
     if not why:
         return v
-    matched = np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME
     tag = " (a simulated re-tune fits about as well)" if matched else " (not confirmed on a second track realisation)"
     return replace(v, confidence="low", headline=v.headline + tag, reasons=v.reasons + ("; ".join(why),))
 
