@@ -93,7 +93,7 @@ def case_list(n: int, kinds=None, seed0: int = 1000) -> list[tuple[str, int, obj
         seen[c[0]] = seen.get(c[0], 0) + 1
         rank.append((seen[c[0]] - 0.5) / count[c[0]])
     out = [c for _, c in sorted(zip(rank, out), key=lambda t: t[0])]
-    return out if only is None else [c for c in out if c[0] in only or c[2] in only]
+    return out if only is None else [c for c in out if c[0] in only or c[2] in only or f"{c[0]}-{c[1]}" in only]
 
 
 def batch_plan(n: int, seed0: int = 1000) -> list[tuple[list, dict]]:
@@ -307,7 +307,7 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--table", action="store_true", help="print the table of an existing CSV only")
     ap.add_argument("--save", type=Path, help="also keep every recording as <case>.npz in this folder")
-    ap.add_argument("--only", nargs="*", help="run only these kinds or mechanisms (e.g. null yaw_damper_unloading)")
+    ap.add_argument("--only", nargs="*", help="run only these kinds, mechanisms or cases (e.g. null yaw_damper_unloading mechanism-8035)")
     ap.add_argument("--reverse", action="store_true", help="run the remaining cases from the last one backwards")
     ap.add_argument("--others", nargs="*", type=Path, default=[],
                     help="CSVs of other processes running the same suite: their cases are skipped")

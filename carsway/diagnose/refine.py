@@ -312,18 +312,19 @@ def _choose(cands, config, notes, sig) -> list:
             notes.append(f"{c.key}: not expressible in the time simulation (no force input); judged by the "
                          "spectral model only")
     pool = [c for c in simulable if not _changes_track(c)]
-    by_bic = sorted(pool, key=lambda c: c.bic)
-    by_sig = sorted(pool, key=lambda c: -max(m.plausibility(sig or {}) for m in c.structure.mechanisms))
+    # only the vehicle-changing candidates count against the cap: until stop 18 a sensor-side one ranked
+    # among the first took a place, and mechanism-7035 (creep saturation, 7.2 dB beyond noise) lost the
+    # scan to a flexible mode that would have been scanned anyway
+    vehicle = [c for c in pool if not _sensor_side(c)]
+    by_bic = sorted(vehicle, key=lambda c: c.bic)
+    by_sig = sorted(vehicle, key=lambda c: -max(m.plausibility(sig or {}) for m in c.structure.mechanisms))
     chosen = []
     for a, b in zip(by_bic, by_sig):
         for c in (a, b):
             if c not in chosen and len(chosen) < MAX_SCANNED:
                 chosen.append(c)
-    # sensor-side mechanisms cost no simulation: always scanned
-    for c in pool:
-        if c not in chosen and _sensor_side(c):
-            chosen.append(c)
-    return chosen
+    # sensor-side mechanisms share the vehicle's simulation (simbackend.features_many): always scanned
+    return chosen + [c for c in pool if _sensor_side(c)]
 
 
 def _sensor_side(c) -> bool:

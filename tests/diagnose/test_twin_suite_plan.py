@@ -37,6 +37,17 @@ def test_the_plan_is_a_function_of_the_case_count_and_seed_base_only(suite):
     assert a == b
 
 
+def test_only_takes_kinds_mechanisms_and_case_names(suite):
+    full = suite.case_list(104, None, 8000)
+    names = [f"{k}-{s}" for k, s, _ in full]
+    assert [f"{k}-{s}" for k, s, _ in suite.case_list(104, ["mechanism-8035", "null-8001"], 8000)] == \
+        [n for n in names if n in ("mechanism-8035", "null-8001")]
+    assert {k for k, _, _ in suite.case_list(104, ["null"], 8000)} == {"null"}
+    creep = suite.case_list(104, ["creep_saturation"], 8000)
+    assert creep and all(k == "mechanism" and w == "creep_saturation" for k, _, w in creep)
+    assert suite.case_list(104, ["mechanism-9999"], 8000) == []
+
+
 def test_run_simulates_whole_plan_batches_on_their_tracks(suite, monkeypatch, tmp_path):
     """run() with --only, --reverse or cases already done simulates every batch of batch_plan whole, on its
     track: a batch's members share the smallest internal step any of them needs, so a part of a batch can
