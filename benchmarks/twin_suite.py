@@ -15,7 +15,9 @@ finish (``--resume`` skips the cases already there), and the table is printed at
 ``--table`` alone).  With ``--keep DIR`` each diagnosis' decision inputs are stored, and ``--rescore DIR``
 scores them again under the current verdict rules in seconds (a change of carsway/diagnose/verdict.py
 needs no new simulation; any other change does), but for rule 11's check of a confident name stored
-before that rule, which is simulated then (:func:`challenged`).
+before that rule, which is simulated then (:func:`challenged`).  ``--losses DIR`` says, for each stored
+single-mechanism case, where its hidden mechanism dropped out (:func:`loss_stage`: not fitted, not
+simulated, not scanned, not refined, beaten, refused by the verdict rules, or named).
 """
 
 from __future__ import annotations
@@ -297,6 +299,60 @@ def names(df: pd.DataFrame) -> pd.DataFrame:
     return df.loc[named, cols]
 
 
+#: Where the hidden mechanism of a single-mechanism case drops out of the diagnosis (:func:`loss_stage`).
+STAGES = ("named", "no candidate fit", "not simulated", "not scanned", "not refined", "beaten", "refused")
+
+
+def loss_stage(truth_key: str, diag) -> tuple[str, str]:
+    """``(stage, detail)``: how far the diagnosis ``diag`` carried the hidden mechanism ``truth_key``.
+
+    Read from a stored diagnosis (``--keep``) alone: *named* (the verdict names it); *no candidate fit*
+    (the spectral stage did not fit it: not plausible for the signature, or the baseline or re-tune fitted
+    within noise); *not simulated* (the simulation stage did not run); *not scanned* (not among the
+    candidates :func:`carsway.diagnose.refine._choose` takes, re-derived here from the stored spectral
+    fits); *not refined* (scanned, but not among the best ``max_candidates`` of the scan); *beaten* (fitted
+    by simulation, another candidate's BIC lower); *refused* (the best simulated single, but the verdict
+    rules did not name it; the detail is the reason given).
+    """
+    from carsway.diagnose.refine import _choose
+
+    v, dec = diag.verdict, diag.decision or {}
+    if v.outcome == "mechanism" and truth_key in v.named:
+        return "named", v.confidence
+    spectral = {c.key: c for c in diag.candidates}
+    if truth_key not in spectral:
+        return "no candidate fit", v.outcome
+    base = dec.get("baseline")
+    if base is None or getattr(base, "backend", None) != "simulation":
+        return "not simulated", v.outcome
+    if truth_key not in {c.key for c in _choose(list(diag.candidates), diag.config, [], dec.get("signature"))}:
+        return "not scanned", ""
+    sims = {c.key: c for c in dec.get("candidates", ())}
+    if truth_key not in sims:
+        return "not refined", ""
+    best = min(sims.values(), key=lambda c: c.bic)
+    if best.key != truth_key:
+        return "beaten", f"{best.key} by {sims[truth_key].bic - best.bic:.1f} in BIC"
+    why = [r for r in v.reasons if not r.startswith(("best single", "runner-up", "spectral:"))]
+    return "refused", why[0] if why else v.outcome
+
+
+def losses(folder: Path) -> pd.DataFrame:
+    """:func:`loss_stage` of every stored single-mechanism diagnosis of ``folder`` (``--keep``)."""
+    rows = []
+    for q in sorted(folder.glob("*.pkl.gz")):
+        with gzip.open(q, "rb") as fh:
+            kept = pickle.load(fh)  # our own files (keep_diagnosis)
+        truth = kept["truth"]
+        if truth.kind != "mechanism":
+            continue
+        stage, detail = loss_stage(truth.mechanisms[0], kept["diagnosis"])
+        rows.append({"case": truth.case, "truth": truth.mechanisms[0], "stage": stage, "detail": detail})
+    if not rows:
+        raise SystemExit(f"twin_suite: no stored single-mechanism diagnosis (*.pkl.gz) in {folder}")
+    return pd.DataFrame(rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=104)
@@ -318,10 +374,21 @@ def main() -> None:
     ap.add_argument("--rows", type=Path, help="with --rescore: also write the rescored rows to this (new) CSV")
     ap.add_argument("--floor-db", type=float, help="with --rescore: re-evaluate the stored fits at this "
                     "model-form floor first (an approximation: the values stay those fitted at the run's floor)")
+    ap.add_argument("--losses", type=Path, help="where the hidden mechanism of each stored single-mechanism "
+                    "diagnosis (--keep folder) drops out: not fitted, not simulated, not scanned, not refined, "
+                    "beaten by another candidate, refused by the verdict rules, or named")
     ap.add_argument("--markdown", action="store_true", help="print the table as Markdown (for the README)")
     ap.add_argument("--code", nargs="*", help="with --table: only the rows of these code versions (the CSV's "
                     "code column)")
     a = ap.parse_args()
+    if a.losses:
+        lo = losses(a.losses)
+        print(lo.to_string(index=False, max_colwidth=110))
+        print("\nby mechanism and stage:")
+        lo["truth"] = lo["truth"].str.split(":").str[0]
+        stage = pd.Series(pd.Categorical(lo["stage"], STAGES), name="stage")
+        print(pd.crosstab(lo["truth"], stage, dropna=False, margins=True, margins_name="all").to_string())
+        return
     if a.rescore:
         df = rescore(a.rescore, a.floor_db)
         if a.rows is not None:

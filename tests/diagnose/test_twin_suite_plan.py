@@ -102,3 +102,38 @@ def test_a_rescore_simulates_rule_11_only_for_a_confident_name_stored_without_it
             ({}, named)):
         diag = SimpleNamespace(decision=decision, verdict=verdict, recording=object())
         assert suite.challenged(diag, base=None) is diag
+
+
+def test_loss_stage_says_where_the_hidden_mechanism_dropped_out(suite):
+    from types import SimpleNamespace as NS
+
+    from carsway.diagnose.catalogue import BumpStop, Conicity, CreepSaturation, DamperSeriesStiffness, \
+        YawDamperUnloading
+    from carsway.diagnose.predict import Structure
+
+    def fit(mech, bic, backend="simulation"):
+        return NS(key=mech.key, bic=bic, backend=backend, structure=Structure(mechanisms=(mech,)))
+
+    spectral = [fit(m(), b, "spectral") for m, b in ((DamperSeriesStiffness, 100.0), (Conicity, 110.0),
+                                                      (BumpStop, 120.0), (YawDamperUnloading, 130.0),
+                                                      (CreepSaturation, 140.0))]
+    sim_base = NS(backend="simulation")
+    sig = {"amplitude": "flat", "low_band": True, "best_collapse": "frequency"}   # creep last by signature
+
+    def diag(outcome="unexplained", named=(), sims=(), reasons=(), base=sim_base, cands=spectral):
+        return NS(verdict=NS(outcome=outcome, named=named, confidence="low", reasons=reasons), candidates=cands,
+                  config=None, decision={"baseline": base, "signature": sig, "candidates": sims})
+
+    ss, con = fit(DamperSeriesStiffness(), 90.0), fit(Conicity(), 95.0)
+    assert suite.loss_stage("conicity", diag("mechanism", ("conicity",), (ss, con))) == ("named", "low")
+    assert suite.loss_stage("aerodynamic_load", diag())[0] == "no candidate fit"
+    assert suite.loss_stage("conicity", diag(base=NS(backend="spectral")))[0] == "not simulated"
+    assert suite.loss_stage("conicity", diag(base=None))[0] == "not simulated"
+    # five vehicle-changing candidates for MAX_SCANNED = 4 places: creep saturation is last on both rankings
+    assert suite.loss_stage("creep_saturation", diag(sims=(ss, con)))[0] == "not scanned"
+    assert suite.loss_stage("bump_stop", diag(sims=(ss, con)))[0] == "not refined"
+    assert suite.loss_stage("conicity", diag(sims=(ss, con))) == ("beaten", "damper_series_stiffness by 5.0 in BIC")
+    why = ("best single candidate conicity: ...", "runner-up ...", "no candidate explains the residual",
+           "spectral: ...")
+    assert suite.loss_stage("conicity", diag(sims=(con,), reasons=why)) == \
+        ("refused", "no candidate explains the residual")
