@@ -363,7 +363,8 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--table", action="store_true", help="print the table of an existing CSV only")
     ap.add_argument("--save", type=Path, help="also keep every recording as <case>.npz in this folder")
-    ap.add_argument("--only", nargs="*", help="run only these kinds, mechanisms or cases (e.g. null yaw_damper_unloading mechanism-8035)")
+    ap.add_argument("--only", nargs="*",
+                    help="run only these kinds, mechanisms or cases (e.g. null yaw_damper_unloading mechanism-8035)")
     ap.add_argument("--reverse", action="store_true", help="run the remaining cases from the last one backwards")
     ap.add_argument("--others", nargs="*", type=Path, default=[],
                     help="CSVs of other processes running the same suite: their cases are skipped")
