@@ -116,8 +116,25 @@ def batch_plan(n: int, seed0: int = 1000) -> list[tuple[list, dict]]:
     return plan
 
 
+def _read(path: Path) -> pd.DataFrame:
+    """One rows CSV of the suite (an empty field is missing, "-" and "None" are text)."""
+    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+
+
+def read_rows(paths) -> pd.DataFrame:
+    """The rows of the CSVs of one run (its processes), each case once."""
+    return pd.concat([_read(q) for q in paths if q.exists()]).drop_duplicates("case")
+
+
 def _done(paths) -> set:
-    return {c for q in paths if q.exists() for c in pd.read_csv(q, keep_default_na=False, na_values=[""])["case"]}
+    return {c for q in paths if q.exists() for c in _read(q)["case"]}
+
+
+def _stored(folder: Path):
+    """The diagnoses stored with ``--keep`` in ``folder`` (our own files: never point this at files of others)."""
+    for q in sorted(folder.glob("*.pkl.gz")):
+        with gzip.open(q, "rb") as fh:
+            yield pickle.load(fh)
 
 
 def keep_diagnosis(folder: Path, truth, diag) -> None:
@@ -194,9 +211,7 @@ def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
     confident name stored without rule 11's check gets it now (:func:`challenged`, a simulation)."""
     base = twin_baseline("original")
     rows = []
-    for q in sorted(folder.glob("*.pkl.gz")):
-        with gzip.open(q, "rb") as fh:
-            kept = pickle.load(fh)  # our own files (keep_diagnosis); never point this at files of others
+    for kept in _stored(folder):
         diag = kept["diagnosis"]
         if diag.decision and diag.recording is not None:
             # the residual maps again by the current rules (significance, clusters), at the run's floor or another
@@ -264,7 +279,7 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
             pd.DataFrame([row]).reindex(columns=COLUMNS).to_csv(out, mode="a", header=not out.exists(), index=False)
             print(f"{row['case']:>16}  truth {row['truth']:<45} -> {row['outcome']:<15} {row['named']:<30} "
                   f"({row['confidence']}, {row['time_s']:.0f} s)", flush=True)
-    return pd.read_csv(out, keep_default_na=False, na_values=[""])
+    return _read(out)
 
 
 def markdown(tab: pd.DataFrame) -> str:
@@ -319,8 +334,7 @@ def loss_stage(truth_key: str, diag) -> tuple[str, str]:
     v, dec = diag.verdict, diag.decision or {}
     if v.outcome == "mechanism" and truth_key in v.named:
         return "named", v.confidence
-    spectral = {c.key: c for c in diag.candidates}
-    if truth_key not in spectral:
+    if truth_key not in {c.key for c in diag.candidates}:
         return "no candidate fit", v.outcome
     base = dec.get("baseline")
     if base is None or getattr(base, "backend", None) != "simulation":
@@ -340,9 +354,7 @@ def loss_stage(truth_key: str, diag) -> tuple[str, str]:
 def losses(folder: Path) -> pd.DataFrame:
     """:func:`loss_stage` of every stored single-mechanism diagnosis of ``folder`` (``--keep``)."""
     rows = []
-    for q in sorted(folder.glob("*.pkl.gz")):
-        with gzip.open(q, "rb") as fh:
-            kept = pickle.load(fh)  # our own files (keep_diagnosis)
+    for kept in _stored(folder):
         truth = kept["truth"]
         if truth.kind != "mechanism":
             continue
@@ -397,8 +409,7 @@ def main() -> None:
                 raise SystemExit(f"twin_suite: {a.rows} exists; give a new file for the rescored rows")
             df.to_csv(a.rows, index=False)
     elif a.table:
-        df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in [a.out, *a.others]
-                        if q.exists()]).drop_duplicates("case")
+        df = read_rows([a.out, *a.others])
         if a.code:
             df = df[df["code"].astype(str).isin(a.code)]
     else:

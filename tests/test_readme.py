@@ -88,8 +88,6 @@ def test_readme_twin_suite_table_is_the_stored_run():
     """The README's twin-suite table is what benchmarks/twin_suite.py --table makes of the rows it names."""
     import importlib.util
 
-    import pandas as pd
-
     from carsway.diagnose.twin import score_table
 
     readme = (REPO / "README.md").read_text(encoding="utf-8")
@@ -99,7 +97,7 @@ def test_readme_twin_suite_table_is_the_stored_run():
     spec = importlib.util.spec_from_file_location("twin_suite", REPO / "benchmarks" / "twin_suite.py")
     suite = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(suite)
-    df = pd.concat([pd.read_csv(q, keep_default_na=False, na_values=[""]) for q in files]).drop_duplicates("case")
+    df = suite.read_rows(files)
     table = suite.markdown(score_table(df.to_dict("records")))
     rows = [line for line in table.splitlines() if line.startswith("| ") and not line.startswith("| kind")]
     assert len(rows) == 5
