@@ -55,8 +55,12 @@ LINEAR_STEP_FRACTION = 0.15
 SCAN_POINTS = 4
 #: The scan runs shorter segments than the local design (it only has to find the valley).
 SCAN_FRACTION = 0.7
-#: Vehicle-changing candidates scanned (ranked by spectral BIC and by the signature, alternately).
-MAX_SCANNED = 4
+#: Vehicle-changing candidates scanned (ranked by spectral BIC and by the signature, alternately).  Five is
+#: every vehicle-changing mechanism the simulation can express (unloading, series stiffness, conicity, creep
+#: saturation, bump stop): a scan costs 9 short variants in the design bins, about 10 % of a diagnosis.  With
+#: 4 (until stop 19) creep saturation, which the equivalent-linear spectral model ranks last (it cannot follow
+#: the saturation) and whose signature is weak, was left out in 3 of the sixth twin run's 4 creep cases.
+MAX_SCANNED = 5
 SECOND_FRACTIONS = (0.1, 0.4, 0.7)
 
 
@@ -301,7 +305,8 @@ def _choose(cands, config, notes, sig) -> list:
 
     The spectral model can miss what acts only at large amplitude or in a limit cycle (notes §10.8), so
     its ranking is not trusted alone: the best by spectral BIC and the most plausible by the collapse
-    tests' signature are taken in turn, up to ``MAX_SCANNED`` vehicle-changing candidates; sensor-side
+    tests' signature are taken in turn, up to ``MAX_SCANNED`` vehicle-changing candidates (today all of
+    them: the order matters only for a catalogue that outgrows the cap); sensor-side
     candidates (local modes, accelerometer effects) cost no simulation and are always taken.  Track-shape
     candidates need a track realisation per variant (one simulation call each); they keep their spectral
     estimate and are simulated in the finals only.

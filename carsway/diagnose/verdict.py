@@ -59,8 +59,8 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
 10. **Both models need it**: a mechanism named by the simulation keeps high or
     moderate confidence only if the spectral model, too, needs a mechanism:
     there the re-tuned baseline did not fit within noise and the best single
-    candidate improved on it by ``DELTA_BIC_NAME`` or more
-    (:func:`spectral_gain`).  In the simulation the candidates are fitted
+    candidate improved on it (:func:`spectral_gain` above ``SPECTRAL_GAIN_MIN``,
+    0; from stop 16 to 18 it had to improve by ``DELTA_BIC_NAME``).  In the simulation the candidates are fitted
     (scan, design, valley line) but the re-tune is only simulated at the
     spectral model's values, so a candidate can gain what a re-tune fitted
     there would have gained; the spectral model fits both alike.  Otherwise
@@ -70,7 +70,14 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     the file says 0.021 - while the spectral model found conicity 41 worse
     in BIC than its re-tuned baseline.  In the third run's 104 cases every
     high or moderate name, each a mechanism the truth had, had a spectral
-    gain of 22 or more.)
+    gain of 22 or more.)  The strength of the evidence, 10 in BIC, is now
+    rule 11's to demand, in the simulation itself: on the fourth run rule 11
+    alone demoted everything rule 10 had (parameter-6030 at -425 against its
+    best challenger; the right name mechanism-6050, spectral gain 2.8, at -31),
+    and the README's unloading twin, named high by rule 11 with margins of 157
+    and 251, has a spectral gain of 8.7 on one 2-core AMD machine and above 10
+    on the machine it was first run on (stop 19): a threshold the last digits
+    of a CPU's arithmetic decide is no guard.
 11. **Against a simulated re-tune, on a second track**: a name made by simulation keeps high or moderate
     confidence only if, simulated once more in one batch on another track realisation
     (:mod:`carsway.diagnose.challenge`), it improves by ``DELTA_BIC_NAME`` or more on the reference and
@@ -96,6 +103,8 @@ from carsway.diagnose.retune import mis_set as moved_parameters
 from carsway.errors import ParameterError
 
 DELTA_BIC_NAME = 10.0
+#: Rule 10: the spectral model's best single candidate must improve on its re-tuned baseline by more.
+SPECTRAL_GAIN_MIN = 0.0
 DELTA_BIC_DISTINCT = 6.0
 EXPLAINED_FRACTION = 0.8
 #: Rule 8: least plausibility (Mechanism.plausibility of the collapse signature) for high or moderate confidence.
@@ -294,13 +303,13 @@ def spectral_gain(baseline, retuned, candidates) -> float:
 
 def _models_checked(v: "Verdict", gain) -> "Verdict":
     """Rule 10: a name only the simulation needs gets low confidence."""
-    if gain is None or not np.isfinite(gain) or gain >= DELTA_BIC_NAME:
+    if gain is None or not np.isfinite(gain) or gain > SPECTRAL_GAIN_MIN:
         return v
     if v.outcome != "mechanism" or v.confidence not in ("high", "moderate"):
         return v
     why = (f"the spectral model, which fits the re-tune and the candidates alike, does not need a mechanism "
-           f"(its best single candidate gains {gain:.1f} in BIC on its re-tuned baseline, under "
-           f"{DELTA_BIC_NAME:g}): in the simulation the candidates are fitted but the re-tune is not")
+           f"(its best single candidate gains {gain:.1f} in BIC on its re-tuned baseline, not above "
+           f"{SPECTRAL_GAIN_MIN:g}): in the simulation the candidates are fitted but the re-tune is not")
     return replace(v, confidence="low", headline=v.headline + " (only the simulation needs it)",
                    reasons=v.reasons + (why,))
 

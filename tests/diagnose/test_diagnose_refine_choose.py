@@ -5,6 +5,7 @@ from types import SimpleNamespace
 from carsway.diagnose.catalogue import AerodynamicLoad, BumpStop, Conicity, CreepSaturation, DamperSeriesStiffness, \
     FlexibleMode, TrackShape, YawDamperUnloading, accelerometer_candidates
 from carsway.diagnose.predict import Structure
+from carsway.diagnose import refine
 from carsway.diagnose.refine import MAX_SCANNED, _choose
 
 
@@ -25,7 +26,6 @@ def test_sensor_side_candidates_do_not_take_the_places_of_vehicle_changing_ones(
     notes = []
     chosen = [c.key for c in _choose(cands, None, notes, SIG_7035)]
     vehicle = [k for k in chosen if k not in (FlexibleMode.key, acc.key)]
-    assert len(vehicle) == MAX_SCANNED == 4
     # all four vehicle-changing candidates, creep saturation (last by the spectral BIC) among them
     assert set(vehicle) == {"damper_series_stiffness", "conicity", "bump_stop", "creep_saturation"}
     # the sensor-side ones are scanned too: they share the vehicles' simulations
@@ -33,13 +33,30 @@ def test_sensor_side_candidates_do_not_take_the_places_of_vehicle_changing_ones(
     assert notes == []
 
 
-def test_the_cap_takes_the_best_by_bic_and_by_signature_in_turn():
-    # five vehicle-changing candidates for four places: the one last on both rankings is left out
-    sig = {"amplitude": "grows", "low_band": True, "sign": 1, "bodies": ["carbody"]}
-    cands = [_cand(DamperSeriesStiffness(), 100.0), _cand(Conicity(), 110.0), _cand(BumpStop(), 120.0),
-             _cand(CreepSaturation(), 130.0), _cand(YawDamperUnloading(), 140.0)]
-    chosen = [c.key for c in _choose(cands, None, [], sig)]
+#: A signature that puts creep saturation last on both rankings (it is also last by BIC below).
+SIG_UNLOADING = {"amplitude": "grows", "low_band": True, "sign": 1, "bodies": ["carbody"]}
+
+
+def _five():
+    return [_cand(DamperSeriesStiffness(), 100.0), _cand(Conicity(), 110.0), _cand(BumpStop(), 120.0),
+            _cand(CreepSaturation(), 130.0), _cand(YawDamperUnloading(), 140.0)]
+
+
+def test_every_vehicle_changing_mechanism_of_the_catalogue_is_scanned():
+    # the sixth twin run (stop 18, cap 4) left creep saturation unscanned in 3 of its 4 creep cases: the
+    # spectral model ranks it last and its signature is weak; the cap is now the catalogue's five
+    assert MAX_SCANNED == 5
+    chosen = [c.key for c in _choose(_five(), None, [], SIG_UNLOADING)]
+    assert sorted(chosen) == sorted(c.key for c in _five())
     assert chosen[:2] == ["damper_series_stiffness", "yaw_damper_unloading"]  # best BIC, best signature
+
+
+def test_a_cap_takes_the_best_by_bic_and_by_signature_in_turn(monkeypatch):
+    # with fewer places than candidates (the cap of stop 18, or a catalogue grown past five) the one last
+    # on both rankings is left out
+    monkeypatch.setattr(refine, "MAX_SCANNED", 4)
+    chosen = [c.key for c in _choose(_five(), None, [], SIG_UNLOADING)]
+    assert chosen[:2] == ["damper_series_stiffness", "yaw_damper_unloading"]
     assert len(chosen) == 4 and "creep_saturation" not in chosen
 
 

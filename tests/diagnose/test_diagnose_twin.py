@@ -8,6 +8,7 @@
 """
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +24,21 @@ from carsway.recording import Recording
 DATA = Path(__file__).resolve().parents[1] / "data" / "diagnose"
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "sample_data" / "diagnose"
+
+
+def readme_shape(line: str) -> str:
+    """``line`` with its numbers, channel names and file parameter names masked.
+
+    The simulated numbers differ between machines in their last digits and, through the fits, visibly:
+    the README's run on one 2-core machine (stop 18) gave a misfit of 1.79 dB before and 3.1 ± 0.2 mm/s,
+    on an AMD EPYC of the same kind (stop 19) 1.71 dB and 3.2 ± 0.4 mm/s, and the largest Sperling
+    difference moved to another channel, rule 11's best challenger to another parameter.  So the README's
+    lines are checked in their words, and what the issue asks of the numbers is asserted from
+    diagnosis.json.
+    """
+    line = re.sub(r"\b(?:carbody|bogie)_\w+", "<channel>", line)
+    line = re.sub(r"\b[a-z_]+\.[a-z_]+\b", "<parameter>", line)
+    return re.sub(r"[-+]?\d+(?:\.\d+)?", "<n>", line)
 
 
 def load_twin(name: str) -> Recording:
@@ -51,10 +67,14 @@ def test_unloading_is_named_recovered_and_the_misfit_halves(tmp_path):
     assert p.returncode == 0, p.stdout + p.stderr
     d = json.loads((out / "diagnosis.json").read_text())
     assert d["outcome"] == "mechanism" and d["named"][0]["key"] == "yaw_damper_unloading", d["headline"]
-    # the README quotes this run: keep its lines true (all but the Results line, whose folder differs)
+    # the README quotes this run: keep its lines true (all but the Results line, whose folder differs);
+    # the verdict word for word, the others in their words (readme_shape)
     readme = (REPO / "README.md").read_text(encoding="utf-8")
-    for line in p.stdout.splitlines()[:-1]:
-        assert line in readme, f"README diagnose tour is out of date: {line!r}"
+    lines = p.stdout.splitlines()[:-1]
+    assert lines[0] in readme, f"README diagnose tour is out of date: {lines[0]!r}"
+    shapes = {readme_shape(r) for r in readme.splitlines()}
+    for line in lines[1:]:
+        assert readme_shape(line) in shapes, f"README diagnose tour is out of date: {line!r}"
     assert d["confidence"] in ("high", "moderate")
     truth = load_vehicle(DATA / "truth-unloading.toml").yaw_damper.unloading_velocity_mps
     vu = d["named"][0]["parameters"]["unloading_velocity_mps"]

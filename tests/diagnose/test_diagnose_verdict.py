@@ -196,18 +196,20 @@ def test_a_mechanism_whose_signature_the_residual_lacks_is_named_with_low_confid
 def test_a_name_only_the_simulation_needs_gets_low_confidence():
     """Rule 10 (verdict.py): the fourth suite run's parameter-6030 (carbody yaw inertia 15 % high) was named
     "conicity", high, by the simulation, where the spectral model found conicity 41 worse in BIC than its
-    re-tuned baseline.  The name stays; the confidence is low."""
-    from carsway.diagnose.verdict import DELTA_BIC_NAME, spectral_gain
+    re-tuned baseline.  The name stays; the confidence is low.  A small positive gain (the README's unloading
+    twin: 8.7 on one machine, above 10 on another) is left to rule 11."""
+    from carsway.diagnose.verdict import SPECTRAL_GAIN_MIN, spectral_gain
 
     quiet, loud = _maps()
     base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
     good = _fit((YawDamperUnloading(),), quiet.n_valid, 4, 1.0, quiet)
     assert decide(base, None, [good]).confidence == "high"
-    for gain in (-41.3, 0.0, DELTA_BIC_NAME - 0.1):
+    assert SPECTRAL_GAIN_MIN == 0.0
+    for gain in (-41.3, -1.0, 0.0):   # -41.3: the fourth run's parameter-6030
         v = decide(base, None, [good], spectral_gain=gain)
         assert v.outcome == "mechanism" and v.named == ("yaw_damper_unloading",) and v.confidence == "low"
         assert "only the simulation needs it" in v.headline and any("spectral model" in r for r in v.reasons)
-    for gain in (DELTA_BIC_NAME, 724.4, float("nan"), None):  # 724.4: the third run's mechanism-5033
+    for gain in (0.1, 2.8, 8.7, 724.4, float("nan"), None):  # 2.8: mechanism-6050; 724.4: mechanism-5033
         assert decide(base, None, [good], spectral_gain=gain).confidence == "high"
     # the spectral stage's gain: its reference is the better of baseline and re-tuned baseline
     retuned = _fit((), 2 * loud.n_valid, 6, 2.0, loud)
