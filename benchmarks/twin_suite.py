@@ -17,10 +17,7 @@ scores them again under the current verdict rules in seconds (a change of carswa
 needs no new simulation; any other change does), but for rule 11's check of a confident name stored
 before that rule, which is simulated then (:func:`challenged`).  ``--losses DIR`` says, for each stored
 single-mechanism case, where its hidden mechanism dropped out (:func:`loss_stage`: not fitted, not
-simulated, not scanned, not refined, beaten, refused by the verdict rules, or named).  ``--reuse A.csv
-B.csv --reuse-cap 4`` re-runs an earlier run whose code differed from today's only in
-``refine.MAX_SCANNED``: a case whose scan set is the same under the old cap stops there and gets the earlier
-row (:func:`reusing`), so only the cases the change can alter pay for the simulation stage.
+simulated, not scanned, not refined, beaten, refused by the verdict rules, or named).
 """
 
 from __future__ import annotations
@@ -31,7 +28,6 @@ import pickle
 import subprocess
 import sys
 import time
-from contextlib import contextmanager, nullcontext
 from dataclasses import replace
 from pathlib import Path
 
@@ -235,56 +231,11 @@ def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
     return pd.DataFrame(rows).reindex(columns=COLUMNS)
 
 
-class SameScan(Exception):
-    """Raised in a diagnosis whose simulation stage would scan what it scanned under the reused run's cap."""
-
-
-@contextmanager
-def reusing(cap: int):
-    """``refine._choose`` checked against the cap ``cap``: the same choice raises :class:`SameScan`.
-
-    For re-running a suite whose code differed from today's only in ``refine.MAX_SCANNED``: everything
-    up to the choice is the same computation on the same recording (:func:`batch_plan`), and after it the
-    same candidates give the same simulations, so the earlier verdict stands and only a case whose choice
-    differs needs its simulation stage.  A diagnosis that never reaches the choice (within noise) runs
-    whole, as before.
-    """
-    from carsway.diagnose import refine
-
-    choose, now = refine._choose, refine.MAX_SCANNED
-
-    def checked(cands, config, notes, sig):
-        chosen = choose(cands, config, notes, sig)
-        refine.MAX_SCANNED = cap
-        try:
-            before = choose(cands, config, [], sig)
-        finally:
-            refine.MAX_SCANNED = now
-        if [c.key for c in before] == [c.key for c in chosen]:
-            raise SameScan
-        return chosen
-
-    refine._choose = checked
-    try:
-        yield
-    finally:
-        refine._choose = choose
-
-
-def _reused(prev: dict, case: str, code: str) -> dict:
-    row = dict(prev[case])
-    row["code"] = f"{code} (as {row['code']}: same scan)"
-    return row
-
-
 def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=None, reverse: bool = False,
-        others=(), keep: Path | None = None, seed0: int = 1000, reuse=(), reuse_cap: int = 4) -> pd.DataFrame:
+        others=(), keep: Path | None = None, seed0: int = 1000) -> pd.DataFrame:
     base = twin_baseline("original")
-    prev = {r["case"]: r for r in read_rows(reuse).to_dict("records")} if reuse else {}
     done = _done([out] if resume else []) | _done(others)
     wanted = {f"{k}-{s}" for k, s, _ in case_list(n_cases, only, seed0)} - done
-    if reuse:
-        wanted &= set(prev)  # a case the earlier run did not reach has nothing to reuse: run it without --reuse
     # every batch is simulated whole, also when only some of its cases are still to run: its members share
     # the smallest internal step any of them needs (carsway.model.simulation._step_limit), so a part of a
     # batch can be simulated with another step and give other recordings
@@ -317,20 +268,14 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
             if save is not None:
                 save.mkdir(parents=True, exist_ok=True)
                 save_recording_npz(rec, save / f"{c['truth'].case}.npz")
-            try:
-                with reusing(reuse_cap) if reuse else nullcontext():
-                    diag = run_case(rec, base, config)
-            except SameScan:
-                row = _reused(prev, c["truth"].case, code)
-            else:
-                if keep is not None:
-                    keep_diagnosis(keep, c["truth"], diag)
-                row = score(c["truth"], diag)
-                row["truth_values"] = str({k: round(v, 6) if isinstance(v, float) else v
-                                           for k, v in c["truth"].values.items()})
-                row["named_values"] = str([{k: round(v, 6) for k, v in n["parameters"].items()} for n in diag.named])
-                row["recording_sim_s"] = t_sim / len(cases)
-                row["code"] = code
+            diag = run_case(rec, base, config)
+            if keep is not None:
+                keep_diagnosis(keep, c["truth"], diag)
+            row = score(c["truth"], diag)
+            row["truth_values"] = str({k: round(v, 6) if isinstance(v, float) else v for k, v in c["truth"].values.items()})
+            row["named_values"] = str([{k: round(v, 6) for k, v in n["parameters"].items()} for n in diag.named])
+            row["recording_sim_s"] = t_sim / len(cases)
+            row["code"] = code
             pd.DataFrame([row]).reindex(columns=COLUMNS).to_csv(out, mode="a", header=not out.exists(), index=False)
             print(f"{row['case']:>16}  truth {row['truth']:<45} -> {row['outcome']:<15} {row['named']:<30} "
                   f"({row['confidence']}, {row['time_s']:.0f} s)", flush=True)
@@ -380,8 +325,9 @@ def loss_stage(truth_key: str, diag) -> tuple[str, str]:
     (the spectral stage did not fit it: not plausible for the signature, or the baseline or re-tune fitted
     within noise); *not simulated* (the simulation stage did not run); *not scanned* (not among the
     candidates :func:`carsway.diagnose.refine._choose` takes, re-derived here from the stored spectral
-    fits: exact for diagnoses made with today's ``MAX_SCANNED``, ``--scan-cap`` for older ones); *not refined* (scanned, but not among the best ``max_candidates`` of the scan); *beaten* (fitted
-    by simulation, another candidate's BIC lower); *refused* (the best simulated single, but the verdict
+    fits: exact for diagnoses made with today's ``MAX_SCANNED``, ``--scan-cap`` for older ones); *not
+    refined* (scanned, but not among the best ``max_candidates`` of the scan); *beaten* (fitted by
+    simulation, another candidate's BIC lower); *refused* (the best simulated single, but the verdict
     rules did not name it; the detail is the reason given).
     """
     from carsway.diagnose.refine import _choose
@@ -445,10 +391,6 @@ def main() -> None:
     ap.add_argument("--losses", type=Path, help="where the hidden mechanism of each stored single-mechanism "
                     "diagnosis (--keep folder) drops out: not fitted, not simulated, not scanned, not refined, "
                     "beaten by another candidate, refused by the verdict rules, or named")
-    ap.add_argument("--reuse", nargs="*", type=Path, default=[],
-                    help="rows CSVs of an earlier run of the same cases whose code differed only in "
-                         "refine.MAX_SCANNED: a case with the same scan set gets its row (module docstring)")
-    ap.add_argument("--reuse-cap", type=int, default=4, help="with --reuse: the earlier run's MAX_SCANNED")
     ap.add_argument("--scan-cap", type=int, help="with --losses: the cap on scanned vehicle-changing candidates "
                     "(refine.MAX_SCANNED) the stored diagnoses were made with (4 until stop 19)")
     ap.add_argument("--markdown", action="store_true", help="print the table as Markdown (for the README)")
@@ -478,8 +420,7 @@ def main() -> None:
         if a.code:
             df = df[df["code"].astype(str).isin(a.code)]
     else:
-        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others, a.keep, a.seed_base, a.reuse,
-                 a.reuse_cap)
+        df = run(a.cases, a.out, a.resume, a.save, a.only, a.reverse, a.others, a.keep, a.seed_base)
     tab = score_table(df.to_dict("records"))
     print()
     print(markdown(tab) if a.markdown else tab.to_string(index=False, float_format=lambda x: f"{x:.2f}"))

@@ -142,33 +142,3 @@ def test_loss_stage_says_where_the_hidden_mechanism_dropped_out(suite, monkeypat
     assert suite.loss_stage("conicity", diag(sims=(con,), reasons=why)) == \
         ("refused", "no candidate explains the residual")
 
-
-def test_reusing_stops_a_diagnosis_whose_scan_set_the_old_cap_gives_too(suite):
-    from types import SimpleNamespace as NS
-
-    from carsway.diagnose import refine
-    from carsway.diagnose.catalogue import BumpStop, Conicity, CreepSaturation, DamperSeriesStiffness, \
-        YawDamperUnloading
-    from carsway.diagnose.predict import Structure
-
-    def cand(mech, bic):
-        return NS(key=mech.key, bic=bic, structure=Structure(mechanisms=(mech,)))
-
-    four = [cand(m(), b) for m, b in ((DamperSeriesStiffness, 100.0), (Conicity, 110.0), (BumpStop, 120.0),
-                                       (YawDamperUnloading, 130.0))]
-    five = four + [cand(CreepSaturation(), 140.0)]
-    sig = {"amplitude": "flat", "low_band": True, "best_collapse": "frequency"}   # creep last by signature
-    choose = refine._choose
-    with suite.reusing(4):
-        assert refine._choose is not choose
-        # five candidates: the cap of 4 left creep saturation out, so this case runs on
-        assert [c.key for c in refine._choose(five, None, [], sig)][-1] == "creep_saturation"
-        assert refine.MAX_SCANNED == 5
-        # four: the same scan as under the old cap, so the earlier verdict stands
-        with pytest.raises(suite.SameScan):
-            refine._choose(four, None, [], sig)
-    assert refine._choose is choose and refine.MAX_SCANNED == 5
-    prev = {"mechanism-8043": {"case": "mechanism-8043", "outcome": "unexplained", "code": "e5a5ba5"}}
-    row = suite._reused(prev, "mechanism-8043", "abc1234")
-    assert row["outcome"] == "unexplained" and row["code"] == "abc1234 (as e5a5ba5: same scan)"
-    assert prev["mechanism-8043"]["code"] == "e5a5ba5"   # the earlier rows are not changed
