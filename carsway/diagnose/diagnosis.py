@@ -32,6 +32,7 @@ import numpy as np
 
 from carsway.channels import parse_channel
 from carsway.diagnose._blas import blas_threads
+from carsway.diagnose._pool import fork_map
 from carsway.diagnose.catalogue import catalogue
 from carsway.diagnose.collapse import CollapseResult, describe
 from carsway.diagnose.config import DiagnoseConfig
@@ -39,7 +40,7 @@ from carsway.diagnose.features import FeatureSet, recording_features
 from carsway.diagnose.fit import FitResult, evaluate, fit, recounted
 from carsway.diagnose.predict import CorrectedPredictor, SpectralPredictor, Structure, mechanism_theta, retuned_params
 from carsway.diagnose.refine import simulate_and_refine
-from carsway.diagnose.simbackend import NotSimulable, SimulationPredictor, simulation_available
+from carsway.diagnose.simbackend import N_JOBS, NotSimulable, SimulationPredictor, simulation_available
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
 from carsway.diagnose.verdict import Verdict, decide, spectral_gain, within_noise
@@ -404,7 +405,7 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
     t = time.perf_counter()
     sens, top, retuned = None, [], None
     if not within_noise(nuis):
-        sens = sensitivity(pred, rec, mask, nuis.theta)
+        sens = sensitivity(pred, rec, mask, nuis.theta, n_jobs=N_JOBS)
         top = sens.top(MAX_RETUNE)
         if top:
             retuned = fit(pred, rec, Structure(retune=tuple(top)), config, mask, theta0=nuis.theta, max_nfev=6,
@@ -527,19 +528,25 @@ CV_TOP = 3
 
 
 def _fit_candidates(pred, rec, config, mask, ref, sig, channels, top, notes, cv: bool = True) -> list[FitResult]:
-    out = []
+    """Every applicable, plausible mechanism fitted with the spectral model (independent fits: they run
+    over the simulation's processes, ``simbackend.N_JOBS``; on the 2-core benchmark 34 s alone)."""
     retune = tuple(top[:CANDIDATE_RETUNE])
-    for m in catalogue(channels):
-        ok, why = m.applicable(pred.params, channels)
-        if not ok:
-            continue
-        if m.plausibility(sig) < MIN_PLAUSIBILITY:
-            continue
-        st = Structure(mechanisms=(m,), retune=retune)
+    structures = [Structure(mechanisms=(m,), retune=retune) for m in catalogue(channels)
+                  if m.applicable(pred.params, channels)[0] and m.plausibility(sig) >= MIN_PLAUSIBILITY]
+
+    def one(i):
+        st = structures[i]
         try:
-            out.append(fit(pred, rec, st, config, mask, theta0=ref.theta, free=_free(st), cv=False, max_nfev=6))
+            return fit(pred, rec, st, config, mask, theta0=ref.theta, free=_free(st), cv=False, max_nfev=6)
         except (CarswayError, np.linalg.LinAlgError, ValueError) as exc:
-            notes.append(f"candidate {m.key} could not be fitted: {exc}")
+            return f"candidate {st.mechanisms[0].key} could not be fitted: {exc}"
+
+    out = []
+    for r in fork_map(one, len(structures), N_JOBS):
+        if isinstance(r, str):
+            notes.append(r)
+        else:
+            out.append(r)
     return _cv_top(pred, rec, config, mask, out) if cv else sorted(out, key=lambda f: f.bic)
 
 

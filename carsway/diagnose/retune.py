@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from carsway.diagnose._pool import fork_map
 from carsway.diagnose.features import FeatureSet
 from carsway.diagnose.predict import Structure, retune_spec
 
@@ -62,8 +63,11 @@ def candidates(params) -> list[str]:
     return out
 
 
-def sensitivity(predictor, rec: FeatureSet, mask, theta: dict, names=None) -> Sensitivity:
-    """||dz|| of every candidate for a relative change of its stated uncertainty (module docstring, step 1)."""
+def sensitivity(predictor, rec: FeatureSet, mask, theta: dict, names=None, n_jobs: int = 1) -> Sensitivity:
+    """||dz|| of every candidate for a relative change of its stated uncertainty (module docstring, step 1).
+
+    The evaluations are independent: ``n_jobs`` forked processes share them (:func:`fork_map`).
+    """
     from carsway.diagnose.fit import Objective
 
     params = predictor.params
@@ -71,16 +75,16 @@ def sensitivity(predictor, rec: FeatureSet, mask, theta: dict, names=None) -> Se
     base = Structure()
     obj0 = Objective(predictor, rec, base, predictor.config, theta, (), mask)
     z0 = obj0(np.zeros(0))[: int(mask.sum())]
-    out = []
-    for d in names:
-        u = params.uncertainty(d)
-        st = Structure(retune=(d,))
+
+    def one(i):
+        d = names[i]
         th = dict(theta)
-        th[f"retune.{d}"] = params.get(d) * (1.0 + u)
-        obj = Objective(predictor, rec, st, predictor.config, th, (), mask)
+        th[f"retune.{d}"] = params.get(d) * (1.0 + params.uncertainty(d))
+        obj = Objective(predictor, rec, Structure(retune=(d,)), predictor.config, th, (), mask)
         z = obj(np.zeros(0))[: int(mask.sum())]
-        out.append(float(np.sqrt(np.sum((z - z0) ** 2))))
-    return Sensitivity(tuple(names), tuple(out))
+        return float(np.sqrt(np.sum((z - z0) ** 2)))
+
+    return Sensitivity(tuple(names), tuple(fork_map(one, len(names), n_jobs)))
 
 
 def n_uncertainties(file_value: float, value: float, uncertainty: float) -> float:
