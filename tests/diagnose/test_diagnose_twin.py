@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -81,10 +82,13 @@ def test_unloading_is_named_recovered_and_the_misfit_halves(tmp_path):
     assert abs(vu / truth - 1.0) < 0.30, (vu, truth)
     assert d["misfit"]["after_db"] <= 0.5 * d["misfit"]["before_db"], d["misfit"]
     # the report simulation (400 s per bin): the after model's carbody Sperling is nearer the recording's
-    # than the before model's (measured 2026-12-13: largest difference +0.13 after, -0.17 before)
+    # than the before model's on average over the 10 bin-channel rows (stop 19, AMD EPYC: mean |difference|
+    # 0.089 after, 0.111 before). Not the largest difference: +0.20 after against -0.22 before there
+    # (+0.13 against -0.17 on stop 18's machine), too near to hold from one CPU to another
     sp = d["sperling"]
     assert sp["segment_s"] == 400.0 and len(sp["rows"]) == 10
-    assert abs(sp["largest_after"]["difference"]) < abs(sp["largest_before"]["difference"]), sp
+    mean_abs = {k: np.mean([abs(r[k] - r["recording"]) for r in sp["rows"]]) for k in ("before", "after")}
+    assert mean_abs["after"] < mean_abs["before"], (mean_abs, sp)
     # the improved vehicle is a parameter file the model runs, with the fitted unloading point
     improved = load_vehicle(out / "vehicle-diagnosed.toml")
     assert improved.yaw_damper.unloading_velocity_mps == pytest.approx(vu)
