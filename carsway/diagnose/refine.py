@@ -57,9 +57,9 @@ SCAN_POINTS = 4
 SCAN_FRACTION = 0.7
 #: Vehicle-changing candidates scanned (ranked by spectral BIC and by the signature, alternately).  Five is
 #: every vehicle-changing mechanism the simulation can express (unloading, series stiffness, conicity, creep
-#: saturation, bump stop): a scan costs 9 short variants in the design bins, about 10 % of a diagnosis.  With
-#: 4 (until stop 19) creep saturation, which the equivalent-linear spectral model ranks last (it cannot follow
-#: the saturation) and whose signature is weak, was left out in 3 of the sixth twin run's 4 creep cases.
+#: saturation, bump stop); a scan costs 9 short variants in the design bins.  With 4 (until stop 19) creep
+#: saturation, which the equivalent-linear spectral model ranks last (it cannot follow the saturation) and
+#: whose signature is weak, was left out in 3 of the sixth twin run's first 4 creep cases.
 MAX_SCANNED = 5
 SECOND_FRACTIONS = (0.1, 0.4, 0.7)
 

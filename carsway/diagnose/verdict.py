@@ -60,8 +60,9 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     moderate confidence only if the spectral model, too, needs a mechanism:
     there the re-tuned baseline did not fit within noise and the best single
     candidate improved on it (:func:`spectral_gain` above ``SPECTRAL_GAIN_MIN``,
-    0; from stop 16 to 18 it had to improve by ``DELTA_BIC_NAME``).  In the simulation the candidates are fitted
-    (scan, design, valley line) but the re-tune is only simulated at the
+    0; from stop 16 to 18 it had to improve by ``DELTA_BIC_NAME``).  In the
+    simulation the candidates are fitted (scan, design, valley line) but the
+    re-tune is only simulated at the
     spectral model's values, so a candidate can gain what a re-tune fitted
     there would have gained; the spectral model fits both alike.  Otherwise
     the name stays, with **low** confidence.  (Set looking at the fourth
@@ -74,10 +75,10 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     rule 11's to demand, in the simulation itself: on the fourth run rule 11
     alone demoted everything rule 10 had (parameter-6030 at -425 against its
     best challenger; the right name mechanism-6050, spectral gain 2.8, at -31),
-    and the README's unloading twin, named high by rule 11 with margins of 157
-    and 251, has a spectral gain of 8.7 on one 2-core AMD machine and above 10
-    on the machine it was first run on (stop 19): a threshold the last digits
-    of a CPU's arithmetic decide is no guard.
+    and the README's unloading twin, named high by rule 11 (margins 157 and
+    251 on the machine it was first run on, 240 and 235 on a 2-core AMD EPYC),
+    has a spectral gain above 10 on the first and 8.7 on the second (stop 19):
+    a threshold that differences from the last digits on decide is no guard.
 11. **Against a simulated re-tune, on a second track**: a name made by simulation keeps high or moderate
     confidence only if, simulated once more in one batch on another track realisation
     (:mod:`carsway.diagnose.challenge`), it improves by ``DELTA_BIC_NAME`` or more on the reference and
