@@ -318,14 +318,14 @@ def names(df: pd.DataFrame) -> pd.DataFrame:
 STAGES = ("named", "no candidate fit", "not simulated", "not scanned", "not refined", "beaten", "refused")
 
 
-def loss_stage(truth_key: str, diag) -> tuple[str, str]:
+def loss_stage(truth_key: str, diag, scan_cap: int | None = None) -> tuple[str, str]:
     """``(stage, detail)``: how far the diagnosis ``diag`` carried the hidden mechanism ``truth_key``.
 
     Read from a stored diagnosis (``--keep``) alone: *named* (the verdict names it); *no candidate fit*
     (the spectral stage did not fit it: not plausible for the signature, or the baseline or re-tune fitted
     within noise); *not simulated* (the simulation stage did not run); *not scanned* (not among the
     candidates :func:`carsway.diagnose.refine._choose` takes, re-derived here from the stored spectral
-    fits: exact for diagnoses made with today's ``MAX_SCANNED``, ``--scan-cap`` for older ones); *not
+    fits with today's ``MAX_SCANNED`` or, for older diagnoses, ``scan_cap``, ``--scan-cap``); *not
     refined* (scanned, but not among the best ``max_candidates`` of the scan); *beaten* (fitted by
     simulation, another candidate's BIC lower); *refused* (the best simulated single, but the verdict
     rules did not name it; the detail is the reason given).
@@ -340,7 +340,8 @@ def loss_stage(truth_key: str, diag) -> tuple[str, str]:
     base = dec.get("baseline")
     if base is None or getattr(base, "backend", None) != "simulation":
         return "not simulated", v.outcome
-    if truth_key not in {c.key for c in _choose(list(diag.candidates), diag.config, [], dec.get("signature"))}:
+    scanned = _choose(list(diag.candidates), diag.config, [], dec.get("signature"), scan_cap)
+    if truth_key not in {c.key for c in scanned}:
         return "not scanned", ""
     sims = {c.key: c for c in dec.get("candidates", ())}
     if truth_key not in sims:
@@ -352,14 +353,14 @@ def loss_stage(truth_key: str, diag) -> tuple[str, str]:
     return "refused", why[0] if why else v.outcome
 
 
-def losses(folder: Path) -> pd.DataFrame:
+def losses(folder: Path, scan_cap: int | None = None) -> pd.DataFrame:
     """:func:`loss_stage` of every stored single-mechanism diagnosis of ``folder`` (``--keep``)."""
     rows = []
     for kept in _stored(folder):
         truth = kept["truth"]
         if truth.kind != "mechanism":
             continue
-        stage, detail = loss_stage(truth.mechanisms[0], kept["diagnosis"])
+        stage, detail = loss_stage(truth.mechanisms[0], kept["diagnosis"], scan_cap)
         rows.append({"case": truth.case, "truth": truth.mechanisms[0], "stage": stage, "detail": detail})
     if not rows:
         raise SystemExit(f"twin_suite: no stored single-mechanism diagnosis (*.pkl.gz) in {folder}")
@@ -398,11 +399,7 @@ def main() -> None:
                     "code column)")
     a = ap.parse_args()
     if a.losses:
-        if a.scan_cap is not None:
-            from carsway.diagnose import refine
-
-            refine.MAX_SCANNED = a.scan_cap
-        lo = losses(a.losses)
+        lo = losses(a.losses, a.scan_cap)
         print(lo.to_string(index=False, max_colwidth=110))
         print("\nby mechanism and stage:")
         lo["truth"] = lo["truth"].str.split(":").str[0]

@@ -300,7 +300,7 @@ def _changes_track(c) -> bool:
     return any(type(m).track is not Mechanism.track for m in c.structure.mechanisms)
 
 
-def _choose(cands, config, notes, sig) -> list:
+def _choose(cands, config, notes, sig, cap: int | None = None) -> list:
     """Candidates to fit by simulation.
 
     The spectral model can miss what acts only at large amplitude or in a limit cycle (notes §10.8), so
@@ -309,8 +309,10 @@ def _choose(cands, config, notes, sig) -> list:
     them: the order matters only for a catalogue that outgrows the cap); sensor-side
     candidates (local modes, accelerometer effects) cost no simulation and are always taken.  Track-shape
     candidates need a track realisation per variant (one simulation call each); they keep their spectral
-    estimate and are simulated in the finals only.
+    estimate and are simulated in the finals only.  ``cap``: another ``MAX_SCANNED`` (the one an older
+    diagnosis was made with, for ``benchmarks/twin_suite.py --losses``).
     """
+    cap = MAX_SCANNED if cap is None else cap
     simulable = [c for c in cands if all(m.simulated for m in c.structure.mechanisms)]
     for c in cands:
         if c not in simulable:
@@ -326,7 +328,7 @@ def _choose(cands, config, notes, sig) -> list:
     chosen = []
     for a, b in zip(by_bic, by_sig):
         for c in (a, b):
-            if c not in chosen and len(chosen) < MAX_SCANNED:
+            if c not in chosen and len(chosen) < cap:
                 chosen.append(c)
     # sensor-side mechanisms share the vehicle's simulation (simbackend.features_many): always scanned
     return chosen + [c for c in pool if _sensor_side(c)]

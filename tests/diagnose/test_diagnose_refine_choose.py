@@ -5,7 +5,6 @@ from types import SimpleNamespace
 from carsway.diagnose.catalogue import AerodynamicLoad, BumpStop, Conicity, CreepSaturation, DamperSeriesStiffness, \
     FlexibleMode, TrackShape, YawDamperUnloading, accelerometer_candidates
 from carsway.diagnose.predict import Structure
-from carsway.diagnose import refine
 from carsway.diagnose.refine import MAX_SCANNED, _choose
 
 
@@ -51,11 +50,10 @@ def test_every_vehicle_changing_mechanism_of_the_catalogue_is_scanned():
     assert chosen[:2] == ["damper_series_stiffness", "yaw_damper_unloading"]  # best BIC, best signature
 
 
-def test_a_cap_takes_the_best_by_bic_and_by_signature_in_turn(monkeypatch):
+def test_a_cap_takes_the_best_by_bic_and_by_signature_in_turn():
     # with fewer places than candidates (the cap of stop 18, or a catalogue grown past five) the one last
     # on both rankings is left out
-    monkeypatch.setattr(refine, "MAX_SCANNED", 4)
-    chosen = [c.key for c in _choose(_five(), None, [], SIG_UNLOADING)]
+    chosen = [c.key for c in _choose(_five(), None, [], SIG_UNLOADING, cap=4)]
     assert chosen[:2] == ["damper_series_stiffness", "yaw_damper_unloading"]
     assert len(chosen) == 4 and "creep_saturation" not in chosen
 

@@ -104,10 +104,8 @@ def test_a_rescore_simulates_rule_11_only_for_a_confident_name_stored_without_it
         assert suite.challenged(diag, base=None) is diag
 
 
-def test_loss_stage_says_where_the_hidden_mechanism_dropped_out(suite, monkeypatch):
+def test_loss_stage_says_where_the_hidden_mechanism_dropped_out(suite):
     from types import SimpleNamespace as NS
-
-    from carsway.diagnose import refine
 
     from carsway.diagnose.catalogue import BumpStop, Conicity, CreepSaturation, DamperSeriesStiffness, \
         YawDamperUnloading
@@ -133,12 +131,11 @@ def test_loss_stage_says_where_the_hidden_mechanism_dropped_out(suite, monkeypat
     assert suite.loss_stage("conicity", diag(base=None))[0] == "not simulated"
     # five vehicle-changing candidates for 4 places (the cap until stop 19, under which the sixth run's
     # diagnoses were made): creep saturation is last on both rankings
-    monkeypatch.setattr(refine, "MAX_SCANNED", 4)
-    assert suite.loss_stage("creep_saturation", diag(sims=(ss, con)))[0] == "not scanned"
-    assert suite.loss_stage("bump_stop", diag(sims=(ss, con)))[0] == "not refined"
-    assert suite.loss_stage("conicity", diag(sims=(ss, con))) == ("beaten", "damper_series_stiffness by 5.0 in BIC")
+    assert suite.loss_stage("creep_saturation", diag(sims=(ss, con)), scan_cap=4)[0] == "not scanned"
+    assert suite.loss_stage("bump_stop", diag(sims=(ss, con)), scan_cap=4)[0] == "not refined"
+    assert suite.loss_stage("conicity", diag(sims=(ss, con)), scan_cap=4) == \
+        ("beaten", "damper_series_stiffness by 5.0 in BIC")
     why = ("best single candidate conicity: ...", "runner-up ...", "no candidate explains the residual",
            "spectral: ...")
     assert suite.loss_stage("conicity", diag(sims=(con,), reasons=why)) == \
         ("refused", "no candidate explains the residual")
-
