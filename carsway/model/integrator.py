@@ -110,13 +110,20 @@ def integrate(model, x0: np.ndarray, h: float, n_steps: int, speed: np.ndarray, 
     big = np.zeros((bsz, 3 * ns))
     nbuf = np.empty((bsz, ns))
     prev = np.zeros((bsz, ns))
-    single = bsz == 1
+    # The members' current ETD matrices stacked, so that a step is one batched matrix-vector product
+    # (numpy's matmul makes it one gemv per member, the same as ``g @ big[b]``: the numbers are
+    # unchanged); a member's slice is replaced only when its damper regime or reference speed changes.
+    g_all = np.empty((bsz, ns, 3 * ns))
+    a_all = np.empty((bsz, ns, ns))
+    held = np.zeros((bsz, model.m), bool)
+    stale = np.ones(bsz, bool)
     for k in range(n_steps + 1):
         v = speed[:, k]
         if varying:
             changed = np.abs(v / vref - 1.0) > speed_ref_tol
             if changed.any():
                 vref = np.where(changed, v, vref)
+                stale |= changed
                 have_prev = False  # first-order step after a change of the linear part
         inp = inputs(k)
         unloaded, offset = model.regimes(x)
@@ -128,15 +135,14 @@ def integrate(model, x0: np.ndarray, h: float, n_steps: int, speed: np.ndarray, 
             np.subtract(rem, prev, out=big[:, 2 * ns:])
         else:
             big[:, 2 * ns:] = 0.0
-        if single:
-            g, a = cache.get(0, float(vref[0]), unloaded[0])
-        else:
-            mats = [cache.get(b, float(vref[b]), unloaded[b]) for b in range(bsz)]
+        stale |= (unloaded != held).any(axis=1)
+        if stale.any():
+            for b in np.flatnonzero(stale):
+                g_all[b], a_all[b] = cache.get(b, float(vref[b]), unloaded[b])
+            held[:] = unloaded
+            stale[:] = False
         if k % out_every == 0:
-            if single:
-                xdot = (a @ x[0])[None] + big[:, ns:2 * ns]
-            else:
-                xdot = np.stack([mats[b][1] @ x[b] for b in range(bsz)]) + big[:, ns:2 * ns]
+            xdot = np.matmul(a_all, x[:, :, None])[:, :, 0] + big[:, ns:2 * ns]
             on_output(k, x, xdot)
         if k % check_every == 0:
             _check(model, x, k * h + t0, v, inp, labels)
@@ -144,10 +150,7 @@ def integrate(model, x0: np.ndarray, h: float, n_steps: int, speed: np.ndarray, 
             break
         prev[:] = rem
         have_prev = True
-        if single:
-            x = (g @ big[0])[None]
-        else:
-            x = np.stack([mats[b][0] @ big[b] for b in range(bsz)])
+        x = np.matmul(g_all, big[:, :, None])[:, :, 0]
     return x
 
 
