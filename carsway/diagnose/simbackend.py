@@ -22,7 +22,6 @@ go through the same decimation, windowing and grouping as the recording
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 from dataclasses import replace
 
@@ -37,12 +36,15 @@ from carsway.model.params import STANDARD_GRAVITY_MPS2, VehicleParams
 
 #: Output rate of the simulation [Hz] before the same decimation as the recording.
 SIM_FS_HZ = 100.0
-#: Worker processes for a batch (the machine's cores, at most 2); a batch is split by members.
+#: Worker processes for the batches (the machine's cores, at most 2).
 N_JOBS = max(1, min(2, os.cpu_count() or 1))
-#: Fewest members worth splitting over processes (below it the fork costs more than it saves).
-MIN_SPLIT = 6
-
-_JOB = {}
+#: The cost of a batched simulation per simulated second, in members: a fixed part per integration step
+#: that equals this many members' own arithmetic.  Measured at stop 20 on the 2-core benchmark machine
+#: (the original vehicle, 7 to 56 members, 50 s, in turn): 36 ms per simulated second plus 1.5 ms per
+#: member and second, so up to a few tens of members numpy's per-call overhead, not the members, sets
+#: the cost - and a batch split over processes by members gained nothing (7 members: 2.3-2.7 s in one
+#: process, 3.3-3.4 s in two; 56: 6.0-7.0 s against 6.0-6.3 s, the signals pickled back).
+STEP_COST_MEMBERS = 24.0
 
 
 def _simulate_part(a, lo, hi):
@@ -54,44 +56,43 @@ def _simulate_part(a, lo, hi):
             {k: np.atleast_2d(v) for k, v in r.states.items()})
 
 
-def _worker(part):
-    """Simulate one part of a batch (arguments inherited from the parent through fork).
+def simulate_batch(plist, vlist, seg, track, sensors, seed) -> "_Batch":
+    """One batched simulation in this process.
 
-    A member that leaves the track (or whose integration fails) stops the whole batched call, so the part
+    A member that leaves the track (or whose integration fails) stops the whole batched call, so the batch
     is then simulated member by member and a failing member's signals are NaN: the features mark its
     speed bins unstable (a vehicle that derails is not a fit), and the other variants are kept.
     """
     from carsway.diagnose._blas import blas_threads
     from carsway.errors import ConvergenceError
 
-    a = _JOB
-    lo, hi = part
+    a = {"plist": plist, "vlist": vlist, "seg": seg, "track": track, "seed": seed, "sensors": sensors}
+    n = len(plist)
     with blas_threads(1):
         try:
-            return _simulate_part(a, lo, hi)
+            return _Batch(_simulate_part(a, 0, n))
         except ConvergenceError:
-            if hi - lo == 1:
+            if n == 1:
                 raise
         members = []
-        for i in range(lo, hi):
+        for i in range(n):
             try:
                 members.append(_simulate_part(a, i, i + 1))
             except ConvergenceError:
                 members.append(None)
     good = next((m for m in members if m is not None), None)
     if good is None:
-        raise ConvergenceError(f"every member of a simulated batch failed (speeds {a['vlist'][lo:hi]} m/s)")
+        raise ConvergenceError(f"every member of a simulated batch failed (speeds {vlist} m/s)")
     nan = tuple({k: np.full_like(v, np.nan) for k, v in d.items()} for d in good)
     members = [m if m is not None else nan for m in members]
-    return tuple({k: np.concatenate([m[j][k] for m in members]) for k in good[j]} for j in range(2))
+    return _Batch(tuple({k: np.concatenate([m[j][k] for m in members]) for k in good[j]} for j in range(2)))
 
 
 class _Batch:
-    """Accelerations and states of a simulated batch, member by member (also when run in parts)."""
+    """Accelerations and states of a simulated batch, member by member."""
 
-    def __init__(self, parts):
-        self.acc = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
-        self.states = {k: np.concatenate([p[1][k] for p in parts]) for k in parts[0][1]}
+    def __init__(self, signals):
+        self.acc, self.states = signals
         self.batch = True
 
     def member(self, i):
@@ -105,31 +106,36 @@ class _Batch:
 WALL = {"simulate_s": 0.0, "member_s": 0.0}
 
 
-def run_batch(plist, vlist, seg, track, sensors, seed, n_jobs=None) -> _Batch:
-    """One batched simulation, split over ``n_jobs`` forked processes when it is large enough."""
-    import time
+def plan_jobs(batches, n_jobs: int) -> list[tuple[int, int, int]]:
+    """Jobs ``(batch, first vehicle, end vehicle)`` for ``batches`` of ``(vehicles, speeds)`` on ``n_jobs``
+    processes, the costliest first.
 
-    t0 = time.perf_counter()
-    try:
-        return _run_batch(plist, vlist, seg, track, sensors, seed, n_jobs)
-    finally:
-        WALL["simulate_s"] += time.perf_counter() - t0
-        WALL["member_s"] += len(plist) * seg
+    A job costs ``STEP_COST_MEMBERS + members`` per simulated second.  Starting from one job per batch,
+    the costliest job of more than one vehicle is cut in two by vehicles as long as that shortens the
+    longest-processing-time-first schedule (Graham, SIAM J. Appl. Math. 17 (1969) 416-429): two or more
+    batches of a few members run side by side, a batch of many vehicles is shared out.
+    """
+    def cost(j):
+        return STEP_COST_MEMBERS + (j[2] - j[1]) * batches[j[0]][1]
 
+    def makespan(jobs):
+        load = [0.0] * max(1, n_jobs)
+        for j in sorted(jobs, key=cost, reverse=True):
+            load[load.index(min(load))] += cost(j)
+        return max(load)
 
-def _run_batch(plist, vlist, seg, track, sensors, seed, n_jobs=None) -> _Batch:
-    global _JOB
-    n_jobs = N_JOBS if n_jobs is None else n_jobs
-    n = len(plist)
-    if n_jobs <= 1 or n < MIN_SPLIT or "fork" not in mp.get_all_start_methods():
-        _JOB = {"plist": plist, "vlist": vlist, "seg": seg, "track": track, "seed": seed, "sensors": sensors}
-        return _Batch([_worker((0, n))])
-    edges = np.linspace(0, n, n_jobs + 1).round().astype(int)
-    parts = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-    _JOB = {"plist": plist, "vlist": vlist, "seg": seg, "track": track, "seed": seed, "sensors": sensors}
-    with mp.get_context("fork").Pool(len(parts)) as pool:
-        out = pool.map(_worker, parts)
-    return _Batch(out)
+    jobs = [(g, 0, v) for g, (v, _) in enumerate(batches) if v > 0]
+    while n_jobs > 1:
+        cut = [j for j in jobs if j[2] - j[1] > 1]
+        if not cut:
+            break
+        big = max(cut, key=cost)
+        mid = (big[1] + big[2] + 1) // 2
+        trial = [j for j in jobs if j != big] + [(big[0], big[1], mid), (big[0], mid, big[2])]
+        if makespan(trial) >= makespan(jobs):
+            break
+        jobs = trial
+    return sorted(jobs, key=cost, reverse=True)
 
 
 def simulation_available() -> bool:
@@ -195,7 +201,17 @@ class SimulationPredictor:
         return self.features_many([(structure, th) for th in thetas])
 
     def features_many(self, items, segment_s: float | None = None) -> list:
-        """(FeatureSet, stable) for every ``(structure, theta)`` of ``items``, one simulate call per track."""
+        """(FeatureSet, stable) for every ``(structure, theta)`` of ``items``, one simulate call per track.
+
+        The batches (one per track, or a share of its vehicles: :func:`plan_jobs`) run over ``N_JOBS``
+        forked processes, each simulating and reducing its own to features, so only features come back.
+        Every member is integrated on its own inside a batch, so the numbers do not depend on which
+        members share a batch or a process.
+        """
+        import time
+
+        from carsway.diagnose._pool import fork_map
+
         cfg = self.config
         seg = cfg.sim_segment_s if segment_s is None else float(segment_s)
         speeds = self.rec.speeds_mps[self.bins]
@@ -205,10 +221,10 @@ class SimulationPredictor:
             for m in st.mechanisms:
                 ti = m.track(ti, mechanism_theta(th, m))
             groups.setdefault((ti.level, ti.slope, ti.long_wave_gain, ti.long_wave_corner_m), []).append(i)
-        out = [None] * len(items)
         length = float(speeds.max()) * seg + 600.0
         sens = self._sensors()
-        for key, idx in groups.items():
+        batches = []
+        for idx in groups.values():
             # one simulation per distinct vehicle: sensor-side mechanisms (post-processing) share it
             vehicles, where, slot = [], {}, {}
             for i in idx:
@@ -217,16 +233,35 @@ class SimulationPredictor:
                     where[v] = len(vehicles)
                     vehicles.append(v)
                 slot[i] = where[v]
-            plist = [v for v in vehicles for _ in speeds]
-            vlist = [float(s) for _ in vehicles for s in speeds]
             st0, th0 = items[idx[0]]
-            trk = self.track(st0, th0, length)
-            res = run_batch(plist, vlist, seg, trk, sens, cfg.seed)
-            self.member_seconds += len(plist) * seg
-            for i in idx:
-                j = slot[i]
-                members = list(range(j * len(speeds), (j + 1) * len(speeds)))
-                out[i] = self._features(res, members, *items[i])
+            batches.append((idx, vehicles, slot, self.track(st0, th0, length)))
+        jobs = plan_jobs([(len(b[1]), len(speeds)) for b in batches], N_JOBS)
+
+        def run(j):
+            g, lo, hi = jobs[j]
+            idx, vehicles, slot, trk = batches[g]
+            plist = [v for v in vehicles[lo:hi] for _ in speeds]
+            vlist = [float(s) for _ in vehicles[lo:hi] for s in speeds]
+            try:
+                res = simulate_batch(plist, vlist, seg, trk, sens, cfg.seed)
+            except Exception as exc:  # noqa: BLE001 - raised again in the parent (see fork_map)
+                return exc
+            return [(i, self._features(res, list(range((slot[i] - lo) * len(speeds),
+                                                             (slot[i] - lo + 1) * len(speeds))), *items[i]))
+                    for i in idx if lo <= slot[i] < hi]
+
+        t0 = time.perf_counter()
+        done = fork_map(run, len(jobs), N_JOBS if len(jobs) > 1 else 1)
+        n_members = sum(len(b[1]) for b in batches) * len(speeds)
+        WALL["simulate_s"] += time.perf_counter() - t0
+        WALL["member_s"] += n_members * seg
+        out = [None] * len(items)
+        for r in done:
+            if isinstance(r, Exception):
+                raise r
+            for i, f in r:
+                out[i] = f
+        self.member_seconds += n_members * seg
         self.n_evals += len(items)
         return out
 

@@ -1,9 +1,11 @@
-"""The simulation back-end keeps a batch when one of its vehicles leaves the track."""
+"""The simulation back-end keeps a batch when one of its vehicles leaves the track, and shares its
+batches out over processes by a cost model."""
 
 import numpy as np
 import pytest
 
 from carsway.diagnose import simbackend
+from carsway.diagnose.simbackend import STEP_COST_MEMBERS, plan_jobs
 from carsway.errors import ConvergenceError
 
 
@@ -18,16 +20,52 @@ def _fake_part(a, lo, hi):
 
 def test_a_derailing_member_gets_nan_and_the_others_are_kept(monkeypatch):
     monkeypatch.setattr(simbackend, "_simulate_part", _fake_part)
-    monkeypatch.setattr(simbackend, "_JOB", {"vlist": [50.0] * 5})
-    acc, st = simbackend._worker((0, 5))
-    y = acc["carbody_front_y"]
-    assert y.shape == (5, 4) and st["carbody_roll_rad"].shape == (5, 4)
+    res = simbackend.simulate_batch([None] * 5, [50.0] * 5, 10.0, None, [], 0)
+    y = res.acc["carbody_front_y"]
+    assert y.shape == (5, 4) and res.states["carbody_roll_rad"].shape == (5, 4)
     assert np.all(np.isnan(y[2])) and np.all(np.isfinite(np.delete(y, 2, axis=0)))
     assert y[3, 0] == 300.0      # member 3 simulated on its own (lo = 3)
+    assert np.array_equal(res.member(4).accelerations["carbody_front_y"], y[4])
 
 
 def test_a_batch_where_every_member_fails_says_so(monkeypatch):
     monkeypatch.setattr(simbackend, "_simulate_part", lambda a, lo, hi: (_ for _ in ()).throw(ConvergenceError("x")))
-    monkeypatch.setattr(simbackend, "_JOB", {"vlist": [50.0, 60.0]})
     with pytest.raises(ConvergenceError, match="every member"):
-        simbackend._worker((0, 2))
+        simbackend.simulate_batch([None] * 2, [50.0, 60.0], 10.0, None, [], 0)
+
+
+def _covered(batches, jobs):
+    """Every vehicle of every batch is in exactly one job."""
+    seen = [(g, v) for g, lo, hi in jobs for v in range(lo, hi)]
+    return sorted(seen) == [(g, v) for g, (n, _) in enumerate(batches) for v in range(n)]
+
+
+def test_one_small_batch_stays_whole_and_in_one_job():
+    assert plan_jobs([(1, 7)], 2) == [(0, 0, 1)]
+    assert plan_jobs([(8, 7)], 1) == [(0, 0, 8)]          # one process: nothing to share
+
+
+def test_small_batches_run_side_by_side_whole():
+    # the finals: three one-vehicle batches of 7 speed bins; cutting cannot help (one vehicle each)
+    jobs = plan_jobs([(1, 7), (1, 7), (1, 7)], 2)
+    assert sorted(jobs) == [(0, 0, 1), (1, 0, 1), (2, 0, 1)]
+
+
+def test_a_batch_of_many_vehicles_is_shared_out_in_two():
+    # the scan of the benchmark: 53 vehicles in 3 speed bins (159 members, cost 24 + 159)
+    batches = [(53, 3)]
+    jobs = plan_jobs(batches, 2)
+    assert sorted(jobs) == [(0, 0, 27), (0, 27, 53)]
+    assert _covered(batches, jobs)
+    # 8 vehicles x 7 bins: two shares of 28 members (24 + 28 each) beat one of 56 (24 + 56); four shares do not
+    assert sorted(plan_jobs([(8, 7)], 2)) == [(0, 0, 4), (0, 4, 8)]
+
+
+def test_the_cut_is_made_only_where_it_shortens_the_schedule():
+    # a big batch beside a small one: the big one is cut, the schedule is the costliest job first
+    batches = [(1, 7), (40, 3)]
+    jobs = plan_jobs(batches, 2)
+    assert _covered(batches, jobs)
+    costs = [STEP_COST_MEMBERS + (hi - lo) * batches[g][1] for g, lo, hi in jobs]
+    assert costs == sorted(costs, reverse=True)
+    assert len(jobs) == 3
