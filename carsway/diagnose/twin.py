@@ -405,11 +405,18 @@ def score_table(rows) -> pd.DataFrame:
     discovery without a false name.  "mis-set named" counts the parameter-only cases whose mis-set
     parameter is among the diagnosis' mis-set parameters; "wrong mis-set" the null and parameter-only
     cases that call some other parameter mis-set ("-" for rows scored before the ``mis_set`` column).
+    "right where visible" counts, of the mechanism and pair cases whose baseline misfits the recording
+    beyond the noise at all (misfit before > 0 dB), those named right: where the baseline fits within
+    noise the hidden mechanism left no trace a diagnosis could follow, and "nothing missing" is what the
+    recording says.
     """
     df = pd.DataFrame(rows)
     out = []
     for kind, g in df.groupby("kind", sort=False):
+        vis = g[g["misfit_before_db"] > 0] if "misfit_before_db" in g else g.iloc[:0]
         out.append({"kind": kind, "cases": len(g), "right": f"{int(g['right'].sum())}/{len(g)}",
+                    "right where visible": (f"{int(vis['right'].sum())}/{len(vis)}"
+                                            if kind in ("mechanism", "pair") and "misfit_before_db" in g else "-"),
                     "nothing missing": int((g["outcome"] == "nothing_missing").sum()),
                     "unexplained": int((g["outcome"] == "unexplained").sum()),
                     "confident wrong name": int(g["wrong_name"].sum()),

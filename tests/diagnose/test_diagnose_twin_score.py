@@ -5,19 +5,22 @@ import numpy as np
 from carsway.diagnose.twin import score_table
 
 
-def row(kind, outcome, right, wrong=False, mis_set=None, err=np.nan, ratio=1.0, t=10.0, named="-"):
+def row(kind, outcome, right, wrong=False, mis_set=None, err=np.nan, ratio=1.0, t=10.0, named="-", before=2.0):
     return {"kind": kind, "outcome": outcome, "right": right, "wrong_name": wrong, "mis_set_found": mis_set,
-            "parameter_error": err, "misfit_ratio": ratio, "time_s": t, "mis_set": named}
+            "parameter_error": err, "misfit_ratio": ratio, "time_s": t, "mis_set": named, "misfit_before_db": before}
 
 
 def test_the_table_counts_each_kind():
     rows = [row("mechanism", "mechanism", True, err=0.1, ratio=0.2), row("mechanism", "mechanism", False, wrong=True),
+            row("mechanism", "nothing_missing", False, before=0.0),   # the baseline fits within noise
             row("null", "nothing_missing", True), row("null", "unexplained", True, ratio=0.8),
             row("parameter", "nothing_missing", True, mis_set=True, named="contact.conicity"),
             row("parameter", "nothing_missing", True, mis_set=False, named="creep.reduction"),
             row("parameter", "unexplained", True, mis_set="False")]  # as read back from a CSV
     tab = score_table(rows).set_index("kind")
-    assert tab.loc["mechanism", "right"] == "1/2" and tab.loc["mechanism", "confident wrong name"] == 1
+    assert tab.loc["mechanism", "right"] == "1/3" and tab.loc["mechanism", "confident wrong name"] == 1
+    # of the mechanism cases the baseline misfits beyond noise, one is named; the column is for named kinds
+    assert tab.loc["mechanism", "right where visible"] == "1/2" and tab.loc["null", "right where visible"] == "-"
     assert tab.loc["mechanism", "median parameter error"] == 0.1
     assert tab.loc["null", "nothing missing"] == 1 and tab.loc["null", "unexplained"] == 1
     assert tab.loc["null", "median misfit after/before"] == 0.9
