@@ -8,6 +8,10 @@ import numpy as np
 
 from carsway.errors import ParameterError
 
+#: The scan of the simulation stage runs segments of this fraction of ``sim_design_s`` (it only has to
+#: find the valley; carsway.diagnose.refine).
+SCAN_FRACTION = 0.7
+
 
 @dataclass(frozen=True)
 class DiagnoseConfig:
@@ -115,6 +119,14 @@ class DiagnoseConfig:
             raise ParameterError("min_segments must be at least 2")
         if self.sim_settle_s >= min(self.sim_segment_s, self.sim_design_s):
             raise ParameterError("sim_settle_s must be shorter than sim_segment_s")
+        # a simulated segment must leave two half-overlapping Welch segments after its settling (the
+        # simulation's min_segments, simbackend), or it has no spectrum at all
+        need = self.sim_settle_s + 1.5 * self.segment_s
+        for name, length in (("sim_segment_s", self.sim_segment_s),
+                             (f"{SCAN_FRACTION:g} x sim_design_s (the scan)", SCAN_FRACTION * self.sim_design_s)):
+            if length < need:
+                raise ParameterError(f"{name} is {length:g} s: a simulated segment needs at least sim_settle_s + 1.5 x "
+                                     f"segment_s = {need:g} s (two Welch segments after the settling)")
         if self.sim_report_s != 0 and not self.sim_report_s > self.sim_settle_s:
             raise ParameterError(f"sim_report_s (--overlay-seconds) must be 0 (the finals' simulation) or longer than sim_settle_s "
                                  f"({self.sim_settle_s:g} s), got {self.sim_report_s:g}")

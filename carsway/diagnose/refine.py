@@ -41,6 +41,7 @@ from dataclasses import replace
 import numpy as np
 
 from carsway.diagnose.catalogue.base import Mechanism, ParamSpec
+from carsway.diagnose.config import SCAN_FRACTION  # the scan runs shorter segments than the local design
 from carsway.diagnose.fit import FitResult, model_parameters
 from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, start_theta
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
@@ -53,8 +54,6 @@ from carsway.diagnose.verdict import challenge_wanted, decide, reference, spectr
 LOG_STEP = 0.4
 LINEAR_STEP_FRACTION = 0.15
 SCAN_POINTS = 4
-#: The scan runs shorter segments than the local design (it only has to find the valley).
-SCAN_FRACTION = 0.7
 #: Vehicle-changing candidates scanned (ranked by spectral BIC and by the signature, alternately).  Five is
 #: every vehicle-changing mechanism the simulation can express (unloading, series stiffness, conicity, creep
 #: saturation, bump stop); a scan costs 9 short variants in the design bins.  With 4 (until stop 19) creep

@@ -69,3 +69,52 @@ def test_the_cut_is_made_only_where_it_shortens_the_schedule():
     costs = [STEP_COST_MEMBERS + (hi - lo) * batches[g][1] for g, lo, hi in jobs]
     assert costs == sorted(costs, reverse=True)
     assert len(jobs) == 3
+
+
+def test_features_are_the_same_in_one_process_or_two(monkeypatch):
+    """The batches of a features_many call run whole, side by side (plan_jobs): which process runs a
+    batch does not change a number, and only features come back (the members counted once)."""
+    from carsway.diagnose.catalogue import catalogue
+    from carsway.diagnose.config import DiagnoseConfig
+    from carsway.diagnose.predict import Structure
+    from carsway.diagnose.sensors import sensor_layout
+    from carsway.diagnose.twin import twin_baseline
+    from tests.diagnose.diagnose_helpers import plateau_features
+
+    rec = plateau_features(1, hold_s=120.0)
+    base = twin_baseline("original")
+    lay = sensor_layout(base, list(rec.channels))
+    m = next(c for c in catalogue(lay.channels) if c.key == "yaw_damper_unloading")
+    th = {f"{m.key}.unloading_velocity_mps": 5e-4, f"{m.key}.c2_ratio": 0.005}   # unloads early: another vehicle
+    # three tracks (level factors), the last with two vehicles: three batches, one of 2 x 3 members
+    items = [(Structure(), {}), (Structure(), {"track.level": 1.3}), (Structure(), {"track.level": 0.8}),
+             (Structure(mechanisms=(m,)), {**th, "track.level": 0.8})]
+    out = {}
+    for jobs in (1, 2):
+        monkeypatch.setattr(simbackend, "N_JOBS", jobs)
+        sim = simbackend.SimulationPredictor(base, lay, rec, DiagnoseConfig())
+        out[jobs] = sim.features_many(items, segment_s=45.0)
+        assert sim.member_seconds == 4 * 3 * 45.0 and sim.n_evals == 4
+    for (f1, s1), (f2, s2) in zip(out[1], out[2]):
+        assert np.array_equal(f1.psd, f2.psd, equal_nan=True) and np.array_equal(s1, s2)
+        assert np.array_equal(f1.sperling, f2.sperling, equal_nan=True)
+    # the tracks differ, so the features do (the comparison above is not of equal inputs)
+    assert not np.array_equal(out[1][0][0].psd, out[1][1][0].psd, equal_nan=True)
+    # each item gets its own vehicle's members: the baseline on the shared track, simulated alone, agrees
+    # (to rounding: a batch's size changes numpy's vector loops, ~1e-14)
+    alone, _ = sim.features_many([items[2]], segment_s=45.0)[0]
+    assert np.allclose(alone.psd, out[2][2][0].psd, rtol=1e-9, equal_nan=True)
+    assert not np.allclose(alone.psd, out[2][3][0].psd, rtol=1e-3, equal_nan=True)
+
+
+@pytest.mark.parametrize("change, what", [({"sim_segment_s": 30.0}, "sim_segment_s is 30 s"),
+                                          ({"sim_design_s": 50.0}, "the scan")])
+def test_a_simulated_segment_too_short_for_two_welch_segments_is_refused(change, what):
+    """10 s settling + 1.5 x 20 s (two half-overlapping Welch segments) = 40 s: a shorter simulated segment
+    would have no spectrum (it failed inside the features before), so the settings are refused."""
+    from carsway.diagnose.config import DiagnoseConfig
+    from carsway.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=what):
+        DiagnoseConfig(**change)
+    DiagnoseConfig(sim_segment_s=40.0, sim_design_s=40.0 / 0.7)   # just enough
