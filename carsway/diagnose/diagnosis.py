@@ -529,7 +529,7 @@ CV_TOP = 3
 
 def _fit_candidates(pred, rec, config, mask, ref, sig, channels, top, notes, cv: bool = True) -> list[FitResult]:
     """Every applicable, plausible mechanism fitted with the spectral model (independent fits: they run
-    over the simulation's processes, ``simbackend.N_JOBS``: 34 s in turn, 17 s so on the 2-core benchmark)."""
+    over the simulation's processes, ``simbackend.N_JOBS``; on the 2-core benchmark 34 s in turn, 17 s so)."""
     retune = tuple(top[:CANDIDATE_RETUNE])
     structures = [Structure(mechanisms=(m,), retune=retune) for m in catalogue(channels)
                   if m.applicable(pred.params, channels)[0] and m.plausibility(sig) >= MIN_PLAUSIBILITY]

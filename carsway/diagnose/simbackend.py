@@ -205,8 +205,9 @@ class SimulationPredictor:
 
         The batches (one per track, or a share of its vehicles: :func:`plan_jobs`) run over ``N_JOBS``
         forked processes, each simulating and reducing its own to features, so only features come back.
-        Every member is integrated on its own inside a batch, so the numbers do not depend on which
-        members share a batch or a process.
+        Which process runs a batch does not change a number; which members share a batch does (simulate
+        takes one time step for a batch, from its slowest speeds, and the last bits follow the array
+        length), so every job holds all speed bins of its vehicles.
         """
         import time
 

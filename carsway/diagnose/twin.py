@@ -413,10 +413,9 @@ def score_table(rows) -> pd.DataFrame:
     df = pd.DataFrame(rows)
     out = []
     for kind, g in df.groupby("kind", sort=False):
-        vis = g[g["misfit_before_db"] > 0] if "misfit_before_db" in g else g.iloc[:0]
+        vis = g[g["misfit_before_db"] > 0] if kind in ("mechanism", "pair") and "misfit_before_db" in g else None
         out.append({"kind": kind, "cases": len(g), "right": f"{int(g['right'].sum())}/{len(g)}",
-                    "right where visible": (f"{int(vis['right'].sum())}/{len(vis)}"
-                                            if kind in ("mechanism", "pair") and "misfit_before_db" in g else "-"),
+                    "right where visible": "-" if vis is None else f"{int(vis['right'].sum())}/{len(vis)}",
                     "nothing missing": int((g["outcome"] == "nothing_missing").sum()),
                     "unexplained": int((g["outcome"] == "unexplained").sum()),
                     "confident wrong name": int(g["wrong_name"].sum()),
