@@ -226,7 +226,10 @@ class Diagnosis:
                        "before_chi2": None if self.before is None else self.before.chi2,
                        "after_chi2": None if self.final is None else self.final.chi2,
                        "n_cells": None if self.final is None else self.final.n_cells,
-                       "backend": None if self.final is None else self.final.backend},
+                       "backend": None if self.final is None else self.final.backend,
+                       # the noise test (verdict.within_noise) adds this tolerance to every cell's sigma; the
+                       # misfit above does not, so "within noise" and a misfit above 0 dB can stand together
+                       "model_form_floor_db": self.config.floor_db},
             "baseline": fr(self.baseline),
             "retuned": fr(self.retuned),
             "candidates": [fr(c) for c in self.candidates],

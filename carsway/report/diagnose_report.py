@@ -277,8 +277,13 @@ def summary_lines(d: dict) -> list[str]:
         out.append(f"  mis-set: {m['parameter']} {m['file_value']:.4g} -> {m['fitted_value']:.4g}")
     mis = d.get("misfit") or {}
     if mis.get("before_db") is not None:
-        out.append(f"misfit (log-spectral distance): before {fmt(mis['before_db'])} dB, after "
-                   f"{fmt(mis.get('after_db'))} dB ({mis.get('backend')})")
+        line = (f"misfit beyond estimation noise (log-spectral distance): before {fmt(mis['before_db'])} dB, after "
+                f"{fmt(mis.get('after_db'))} dB ({mis.get('backend')})")
+        if d.get("outcome") == "nothing_missing" and (mis.get("after_db") or 0.0) > 0.0 and mis.get("model_form_floor_db"):
+            # the verdict's noise test allows the model-form tolerance, the misfit measure does not
+            line += (f"; within noise all the same: the noise test allows a {mis['model_form_floor_db']:g} dB "
+                     "model-form tolerance per cell, this measure does not")
+        out.append(line)
     sp = sperling_line(d)
     if sp:
         out.append(sp)

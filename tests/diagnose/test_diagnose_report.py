@@ -54,3 +54,18 @@ def test_rerender_from_a_folder(tmp_path):
     assert "missing physics: yaw-damper unloading" in html and "unloads at 3.3 mm/s" in html
     assert (tmp_path / "residual_map_before.png").exists() and (tmp_path / "sperling_vs_speed.png").exists()
     assert summary_lines(d)[0].startswith("missing physics") and "before 2.00 dB" in summary_lines(d)[2]
+
+
+def test_summary_says_why_within_noise_can_have_a_misfit():
+    """"Nothing is missing" beside a misfit above 0 dB reads as a contradiction unless the summary says that
+    the noise test allows the model-form tolerance (verdict.within_noise) and the misfit measure does not."""
+    d = {"outcome": "nothing_missing", "headline": "nothing is missing: the baseline fits the recording within noise",
+         "confidence": "high", "named": [], "notes": [],
+         "misfit": {"before_db": 1.66, "after_db": 1.66, "backend": "simulation", "model_form_floor_db": 1.0}}
+    line = next(s for s in summary_lines(d) if s.startswith("misfit"))
+    assert line.startswith("misfit beyond estimation noise (log-spectral distance): before 1.66 dB")
+    assert "allows a 1 dB model-form tolerance" in line
+    fits = {**d, "misfit": {**d["misfit"], "before_db": 0.0, "after_db": 0.0}}
+    assert "tolerance" not in next(s for s in summary_lines(fits) if s.startswith("misfit"))
+    named = {**d, "outcome": "mechanism", "headline": "missing physics: conicity"}
+    assert "tolerance" not in next(s for s in summary_lines(named) if s.startswith("misfit"))
