@@ -177,26 +177,27 @@ def at_floor(diag, floor_db: float):
 
 def challenged(diag, base):
     """``diag`` with rule 11's check (:func:`carsway.diagnose.challenge.challenge`) made now, where its
-    verdict names a mechanism with high or moderate confidence and it was stored without that check (or
-    with the check of another name: the rescore's rules can choose another).
+    verdict names a mechanism and it was stored without that check, with the check of another name (the
+    rescore's rules can choose another) or with other challengers (before stop 21: four parameters, and
+    only for confident names).
 
     The one part of a rescore that simulates (about 25-50 s a case).  The check's residual mask is rebuilt
     from the stored maps (the cells valid in both the simulated reference and the spectral baseline),
     which may differ from the run's in a cell whose model was unstable.
     """
-    from carsway.diagnose.challenge import challenge
-    from carsway.diagnose.diagnosis import MAX_RETUNE
+    from carsway.diagnose.challenge import MAX_CHALLENGE, challenge
     from carsway.diagnose.sensors import sensor_layout
     from carsway.diagnose.simbackend import SimulationPredictor
     from carsway.diagnose.verdict import challenge_wanted, reference
 
     dec = diag.decision
+    names = diag.sensitivity.top(MAX_CHALLENGE) if diag.sensitivity is not None else []
+    stored = (dec.get("challenge") or {}) if dec else {}
     if (not dec or not challenge_wanted(diag.verdict) or diag.recording is None or dec["baseline"] is None
             or dec["baseline"].backend != "simulation"
-            or (dec.get("challenge") or {}).get("named") == diag.verdict.best.key):   # checked when it ran
+            or (stored.get("named") == diag.verdict.best.key and stored.get("names") == list(names))):   # checked
         return diag
     ref = reference(dec["baseline"], dec["retuned"])
-    names = diag.sensitivity.top(MAX_RETUNE) if diag.sensitivity is not None else []
     rec, cfg = diag.recording, diag.config
     mask = ref.residuals.valid & (diag.baseline.residuals.valid if diag.baseline is not None else True)
     sim = SimulationPredictor(base, sensor_layout(base, rec.channels, cfg.sensors), rec, cfg)

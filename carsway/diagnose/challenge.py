@@ -35,11 +35,16 @@ import numpy as np
 
 from carsway.diagnose.fit import model_parameters
 from carsway.diagnose.predict import Structure, retune_spec
+from carsway.diagnose.verdict import map_within_noise
 
 #: The second track realisation: the diagnosis configuration's seed plus this.
 SEED_OFFSET = 1
 #: Challenger values of each re-tune parameter, in stated uncertainties ``u`` on the scale ``(1 + u)^x``.
 STEPS = (-2.0, -1.0, 1.0, 2.0)
+#: Parameters that challenge a name: the most influential by the spectral sensitivity ranking.  Eight, where
+#: the re-tune fits four (stop 21): the seventh suite run's null-9013 was named "conicity" for a primary
+#: longitudinal stiffness 40 % low that the ranking put 7th (verdict rule 12).  Each costs four models.
+MAX_CHALLENGE = 8
 
 
 def challengers(params, ref, names) -> list[tuple]:
@@ -82,11 +87,15 @@ def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
 
     b_ref, b_named = bic(rows[0], ref.structure), bic(rows[1], named.structure)
     out = {"named": named.key, "seed": cfg.seed, "items": len(items), "simulated_s": float(sim2.member_seconds),
-           "reference_bic": float(b_ref), "named_bic": float(b_named), "gain": float(b_ref - b_named),
-           "margin": float("nan"), "parameter": None, "x": float("nan"), "challenger_bic": float("nan")}
+           "names": list(names), "reference_bic": float(b_ref), "named_bic": float(b_named),
+           "gain": float(b_ref - b_named), "margin": float("nan"), "parameter": None, "x": float("nan"),
+           "challenger_bic": float("nan"), "challenger_within_noise": False}
     if ch:
         b_ch = [bic(r, c[2]) for r, c in zip(rows[2:], ch)]
         i = int(np.argmin(b_ch))
+        best = rows[2 + i]
+        k = model_parameters(ch[i][2], params, rec.channels)
         out.update(margin=float(b_ch[i] - b_named), parameter=ch[i][0], x=float(ch[i][1]),
-                   challenger_bic=float(b_ch[i]))
+                   challenger_bic=float(b_ch[i]),
+                   challenger_within_noise=bool(map_within_noise(best[4], best[2], best[3], k)))
     return out

@@ -34,6 +34,7 @@ from carsway.channels import parse_channel
 from carsway.diagnose._blas import blas_threads
 from carsway.diagnose._pool import fork_map
 from carsway.diagnose.catalogue import catalogue
+from carsway.diagnose.challenge import MAX_CHALLENGE
 from carsway.diagnose.collapse import CollapseResult, describe
 from carsway.diagnose.config import DiagnoseConfig
 from carsway.diagnose.features import FeatureSet, recording_features
@@ -437,7 +438,8 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         say("time simulation of the candidates")
         t = time.perf_counter()
         res = simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, cands, pairs, titles,
-                                  notes, sim=sim, sig=col0.signature, retune_names=tuple(top))
+                                  notes, sim=sim, sig=col0.signature,
+                                  retune_names=tuple(sens.top(MAX_CHALLENGE)) if sens is not None else ())
         if res is not None:
             verdict, before, final, sim_cands, sim_pairs, decision = res
         timings["simulation"] = time.perf_counter() - t

@@ -341,8 +341,9 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
                         sim: SimulationPredictor | None = None, sig: dict | None = None, retune_names=()):
     """Fit the chosen candidates by simulation and decide.
 
-    ``retune_names``: the re-tune's parameters (the spectral sensitivity ranking), which challenge a
-    confident name in rule 11 (:mod:`carsway.diagnose.challenge`).
+    ``retune_names``: the most influential file parameters (the spectral sensitivity ranking,
+    ``challenge.MAX_CHALLENGE`` of them), which challenge a name in rules 11 and 12
+    (:mod:`carsway.diagnose.challenge`).
 
     Returns ``(verdict, before, final, candidates, pairs, decision)`` or None without the simulation;
     ``decision`` holds what :func:`carsway.diagnose.verdict.decide` was given (``Diagnosis.decision``).

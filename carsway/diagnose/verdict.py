@@ -89,6 +89,20 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     (fourth suite run: parameter-6025, yaw inertia 17 % high, "conicity" high; the spectral re-tune had
     left the yaw inertia at the file's value).
 
+12. **A re-tune that fits better withdraws the name** (stop 21): rule 11's check runs for every name made
+    by simulation, low confidence too, with the challengers drawn from the eight most influential file
+    parameters (``challenge.MAX_CHALLENGE``, the re-tune fits four).  Where a challenger - the reference
+    with one file parameter moved by at most two stated uncertainties - is ``DELTA_BIC_NAME`` or more lower
+    in BIC than the name, the name is withdrawn: "nothing is missing" (moderate) if that challenger fits
+    within noise, else "unexplained", the challenger given in both.  No parameter is reported mis-set from
+    it (a grid point, see :mod:`carsway.diagnose.challenge`).  Set looking at the seventh suite run (seeds
+    9000-9103): null-9013, whose truth had the primary longitudinal stiffness 40 % low (0.8 of its stated
+    50 %; the spectral sensitivity ranked it 7th, so the re-tune left it out), was named "conicity" at low
+    confidence; on the second track the stiffness at -1 stated uncertainty had chi^2 160.8 on 336 cells,
+    the named conicity 423.0, the baseline 555.7 (BIC 285 below the name).  Near the stability limit the
+    time simulation is far more sensitive to such a parameter than the equivalent-linear ranking says
+    (here 10-12 dB at 185 km/h in the swaying band for the stiffness alone).
+
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
 """
@@ -142,12 +156,16 @@ class Verdict:
 
 def within_noise(fr, alpha: float = ALPHA) -> bool:
     """The fit's residual on its cells passes the noise test (no finding, chi^2 not rejected)."""
+    return map_within_noise(fr.residuals, fr.chi2, fr.n_cells, fr.n_params, alpha)
+
+
+def map_within_noise(rm, chi2: float, n_cells: int, n_params: int, alpha: float = ALPHA) -> bool:
+    """:func:`within_noise` of a residual map ``rm`` with its chi^2 over ``n_cells`` and ``n_params`` fitted."""
     from scipy import stats
 
-    mask = fr.residuals.valid
-    sig = fr.residuals.significant & mask
-    dof = max(1, fr.n_cells - fr.n_params)
-    return (not sig.any()) and stats.chi2.sf(fr.chi2, dof) > alpha
+    sig = rm.significant & rm.valid
+    dof = max(1, n_cells - n_params)
+    return (not sig.any()) and stats.chi2.sf(chi2, dof) > alpha
 
 
 def excess(fr) -> float:
@@ -327,17 +345,37 @@ def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, par
     """
     v = _decide(baseline, retuned, candidates, pairs, mis_set, titles)
     v = _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
-    return _challenge_checked(_models_checked(v, spectral_gain), challenge)
+    v = _models_checked(v, spectral_gain)
+    return _challenge_checked(_withdrawn(v, challenge, reference(baseline, retuned)), challenge)
 
 
 def challenge_wanted(v: "Verdict") -> bool:
-    """Rule 11 applies: a name with high or moderate confidence (the simulation stage then runs the check)."""
-    return v.outcome == "mechanism" and v.best is not None and v.confidence in ("high", "moderate")
+    """Rules 11 and 12 apply: a named mechanism, at any confidence (the simulation stage then runs the check)."""
+    return v.outcome == "mechanism" and v.best is not None
+
+
+def _withdrawn(v: "Verdict", ch, ref) -> "Verdict":
+    """Rule 12: a name that a simulated re-tune of the file's own parameters beats on a second track is withdrawn."""
+    if not ch or not challenge_wanted(v) or ch.get("named") != v.best.key:
+        return v
+    margin = ch.get("margin", float("nan"))
+    if not (np.isfinite(margin) and margin <= -DELTA_BIC_NAME):
+        return v
+    moved = f"{ch['parameter']} by {ch['x']:+g} stated uncertainties"
+    why = (f"withdrawn: {v.best.key} was named, but on a second track realisation re-tuning {moved} fits better "
+           f"(BIC {-margin:.1f} below the name's): a file parameter within its uncertainty does what the "
+           "mechanism did (the challenger is a grid point, so no parameter is reported mis-set)")
+    if ch.get("challenger_within_noise"):
+        head = (f"nothing is missing: re-tuning {moved}, within the file's uncertainty, fits the recording "
+                "better than any mechanism")
+        return Verdict("nothing_missing", head, "moderate", best=ref, reasons=v.reasons + (why,))
+    head = unexplained_headline(ref) + f"; re-tuning {moved} fits better than any mechanism"
+    return Verdict("unexplained", head, "n/a", best=ref, reasons=v.reasons + (why,))
 
 
 def _challenge_checked(v: "Verdict", ch) -> "Verdict":
     """Rule 11: a name that does not hold against a simulated re-tune on a second track gets low confidence."""
-    if not ch or not challenge_wanted(v) or ch.get("named") != v.best.key:
+    if not ch or not challenge_wanted(v) or ch.get("named") != v.best.key or v.confidence == "low":
         return v
     why = []
     matched = np.isfinite(ch["margin"]) and ch["margin"] < DELTA_BIC_NAME   # a challenger fits as well

@@ -236,7 +236,8 @@ def test_a_name_a_simulated_re_tune_matches_on_a_second_track_gets_low_confidenc
         return {"named": named, "gain": gain, "margin": margin, "parameter": "carbody.yaw_inertia_kgm2",
                 "x": 2.0, "seed": 1, "items": 18}
 
-    v = decide(base, None, [good], challenge=check(81.9, -335.5))
+    # a challenger better by less than DELTA_BIC_NAME: the name stays, low (more: rule 12 withdraws it)
+    v = decide(base, None, [good], challenge=check(81.9, -(DELTA_BIC_NAME - 0.1)))
     assert v.named == ("yaw_damper_unloading",) and v.confidence == "low"
     assert "re-tune fits about as well" in v.headline
     assert any("carbody.yaw_inertia_kgm2 by +2 stated uncertainties fits better" in r for r in v.reasons)
@@ -253,3 +254,43 @@ def test_a_name_a_simulated_re_tune_matches_on_a_second_track_gets_low_confidenc
     tie = _fit((Conicity(),), quiet.n_valid + 2.0, 4, 1.0, quiet)
     low = decide(base, None, [good, tie])
     assert decide(base, None, [good, tie], challenge=check(1.0, -5.0)).reasons == low.reasons
+
+
+def test_a_name_a_simulated_re_tune_beats_on_a_second_track_is_withdrawn():
+    """Rule 12 (verdict.py): the seventh suite run's null-9013 (nothing hidden; its truth had the primary
+    longitudinal stiffness 40 % low, within the stated 50 %) was named "conicity" at low confidence; on the
+    second track the stiffness at -1 stated uncertainty had chi^2 160.8 against the name's 423.0 on 336
+    cells (BIC 285.5 lower; benchmarks/challenge_stored.py on the stored diagnosis).  At any confidence the name is
+    withdrawn: "nothing is missing" where that challenger fits within noise, "unexplained" where not; the
+    challenger is named in the headline, no parameter is reported mis-set."""
+    from carsway.diagnose.verdict import DELTA_BIC_NAME
+
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    good = _fit((YawDamperUnloading(),), quiet.n_valid, 4, 1.0, quiet)
+    tie = _fit((Conicity(),), quiet.n_valid + 2.0, 4, 1.0, quiet)
+
+    def check(margin, within, named="yaw_damper_unloading"):
+        return {"named": named, "gain": 103.6, "margin": margin, "parameter": "primary.longitudinal_stiffness_npm",
+                "x": -1.0, "seed": 1, "items": 34, "challenger_within_noise": within}
+
+    for cands in ([good], [good, tie]):            # a confident name and a low one ("either ... or ...")
+        v = decide(base, None, cands, challenge=check(-285.5, True))
+        assert v.outcome == "nothing_missing" and v.named == () and v.mis_set == () and v.confidence == "moderate"
+        assert "re-tuning primary.longitudinal_stiffness_npm by -1 stated uncertainties" in v.headline
+        assert v.best is base and any(r.startswith("withdrawn: yaw_damper_unloading") for r in v.reasons)
+        v = decide(base, None, cands, challenge=check(-285.5, False))
+        assert v.outcome == "unexplained" and v.named == () and v.headline.startswith("unexplained residual")
+        assert "fits better than any mechanism" in v.headline
+    # exactly DELTA_BIC_NAME better withdraws; less does not (rule 11: low); a check of another name is no check
+    assert decide(base, None, [good], challenge=check(-DELTA_BIC_NAME, False)).outcome == "unexplained"
+    v = decide(base, None, [good], challenge=check(-(DELTA_BIC_NAME - 0.1), True))
+    assert v.outcome == "mechanism" and v.confidence == "low"
+    v = decide(base, None, [good], challenge=check(-285.5, True, named="conicity"))
+    assert v.outcome == "mechanism" and v.confidence == "high"
+    # the check is wanted for every name now, low confidence too
+    from carsway.diagnose.verdict import challenge_wanted
+
+    assert challenge_wanted(decide(base, None, [good, tie]))
+    fits = _fit((), quiet.n_valid, 2, 1.0, quiet)
+    assert decide(fits, None, [good]).outcome == "nothing_missing" and not challenge_wanted(decide(fits, None, [good]))

@@ -83,25 +83,50 @@ def test_run_simulates_whole_plan_batches_on_their_tracks(suite, monkeypatch, tm
     assert first in calls[3][0] and len(calls[3][0]) == suite.BATCH
 
 
-def test_a_rescore_simulates_rule_11_only_for_a_confident_name_stored_without_it(suite, monkeypatch):
+def test_a_rescore_simulates_the_check_only_for_a_name_stored_without_it(suite, monkeypatch):
+    """Rules 11 and 12 check every name made by simulation (low confidence too, since stop 21), against
+    the MAX_CHALLENGE most influential parameters: a rescore simulates the check where the stored one is
+    missing, was made for another name or with other challengers (before stop 21: four, names not
+    stored), and nowhere else."""
     from types import SimpleNamespace
 
     import carsway.diagnose.challenge as challenge_mod
 
+    class Simulated(Exception):
+        pass
+
     def no_simulation(*a, **k):
-        raise AssertionError("challenge() simulated where the stored diagnosis needs no check")
+        raise Simulated
 
     monkeypatch.setattr(challenge_mod, "challenge", no_simulation)
-    sim_fit = SimpleNamespace(backend="simulation")
+    monkeypatch.setattr("carsway.diagnose.simbackend.SimulationPredictor", lambda *a, **k: None)
+    monkeypatch.setattr("carsway.diagnose.sensors.sensor_layout", lambda *a, **k: None)
+    sim_fit = SimpleNamespace(backend="simulation", residuals=SimpleNamespace(valid=True))
+    sens = SimpleNamespace(top=lambda n: ["carbody.yaw_inertia_kgm2", "primary.longitudinal_stiffness_npm"][:n])
     named = SimpleNamespace(outcome="mechanism", confidence="high", best=SimpleNamespace(key="conicity"))
+    low = SimpleNamespace(outcome="mechanism", confidence="low", best=named.best)
+    checked = {"named": "conicity", "names": sens.top(challenge_mod.MAX_CHALLENGE)}
+
+    def diag(decision, verdict):
+        return SimpleNamespace(decision={"retuned": None, **decision} if decision else decision, verdict=verdict,
+                               recording=SimpleNamespace(channels=()), sensitivity=sens, baseline=None,
+                               config=SimpleNamespace(sensors=None))
+
     for decision, verdict in (
-            ({"baseline": sim_fit, "challenge": {"named": "conicity"}}, named),   # checked when it ran
-            ({"baseline": sim_fit}, SimpleNamespace(outcome="mechanism", confidence="low", best=named.best)),
+            ({"baseline": sim_fit, "challenge": checked}, named),                # checked when it ran
+            ({"baseline": sim_fit, "challenge": checked}, low),
             ({"baseline": sim_fit}, SimpleNamespace(outcome="unexplained", confidence="n/a", best=None)),
             ({"baseline": SimpleNamespace(backend="spectral")}, named),          # named by the spectral model
             ({}, named)):
-        diag = SimpleNamespace(decision=decision, verdict=verdict, recording=object())
-        assert suite.challenged(diag, base=None) is diag
+        d = diag(decision, verdict)
+        assert suite.challenged(d, base=None) is d
+    for decision, verdict in (
+            ({"baseline": sim_fit}, low),                                         # a low name: checked now
+            ({"baseline": sim_fit}, named),
+            ({"baseline": sim_fit, "challenge": {"named": "conicity"}}, named),   # stored with four, unnamed
+            ({"baseline": sim_fit, "challenge": {**checked, "named": "bump_stop"}}, named)):
+        with pytest.raises(Simulated):
+            suite.challenged(diag(decision, verdict), base=None)
 
 
 def test_loss_stage_says_where_the_hidden_mechanism_dropped_out(suite):
