@@ -93,8 +93,9 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     by simulation, low confidence too, with the challengers drawn from the eight most influential file
     parameters (``challenge.MAX_CHALLENGE``, the re-tune fits four).  Where a challenger - the reference
     with one file parameter moved by at most two stated uncertainties - is ``DELTA_BIC_NAME`` or more lower
-    in BIC than the name, the name is withdrawn: "nothing is missing" (moderate) if that challenger fits
-    within noise, else "unexplained", the challenger given in both.  No parameter is reported mis-set from
+    in BIC than the name, the name is withdrawn: "nothing is missing" if that challenger fits within noise
+    (moderate; low where it sits at two stated uncertainties, the end of the re-tune's range, as rule 5),
+    else "unexplained", the challenger given in both.  No parameter is reported mis-set from
     it (a grid point, see :mod:`carsway.diagnose.challenge`).  Set looking at the seventh suite run (seeds
     9000-9103): null-9013, whose truth had the primary longitudinal stiffness 40 % low (0.8 of its stated
     50 %; the spectral sensitivity ranked it 7th, so the re-tune left it out), was named "conicity" at low
@@ -368,7 +369,13 @@ def _withdrawn(v: "Verdict", ch, ref) -> "Verdict":
     if ch.get("challenger_within_noise"):
         head = (f"nothing is missing: re-tuning {moved}, within the file's uncertainty, fits the recording "
                 "better than any mechanism")
-        return Verdict("nothing_missing", head, "moderate", best=ref, reasons=v.reasons + (why,))
+        # at the end of the re-tune's range the move may stand in for what lies beyond it (as rule 5)
+        edge = abs(ch["x"]) >= RETUNE_UNCERTAINTIES
+        if edge:
+            head += " (at the end of the re-tune's range)"
+            why += (f"; {ch['parameter']} at {RETUNE_UNCERTAINTIES:g} stated uncertainties is the end of the "
+                    "re-tune's range, so it may stand in for a mechanism")
+        return Verdict("nothing_missing", head, "low" if edge else "moderate", best=ref, reasons=v.reasons + (why,))
     head = unexplained_headline(ref) + f"; re-tuning {moved} fits better than any mechanism"
     return Verdict("unexplained", head, "n/a", best=ref, reasons=v.reasons + (why,))
 

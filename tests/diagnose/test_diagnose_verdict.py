@@ -282,6 +282,10 @@ def test_a_name_a_simulated_re_tune_beats_on_a_second_track_is_withdrawn():
         v = decide(base, None, cands, challenge=check(-285.5, False))
         assert v.outcome == "unexplained" and v.named == () and v.headline.startswith("unexplained residual")
         assert "fits better than any mechanism" in v.headline
+    # a challenger at the end of the re-tune's range (two stated uncertainties): nothing missing, low (the
+    # seventh run's mechanism-9066, a true conicity 0.0377, was withdrawn for creep.reduction at +2 u)
+    v = decide(base, None, [good], challenge={**check(-16.5, True), "x": 2.0})
+    assert v.outcome == "nothing_missing" and v.confidence == "low" and "end of the re-tune's range" in v.headline
     # exactly DELTA_BIC_NAME better withdraws; less does not (rule 11: low); a check of another name is no check
     assert decide(base, None, [good], challenge=check(-DELTA_BIC_NAME, False)).outcome == "unexplained"
     v = decide(base, None, [good], challenge=check(-(DELTA_BIC_NAME - 0.1), True))
