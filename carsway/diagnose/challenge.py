@@ -96,6 +96,6 @@ def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
         best = rows[2 + i]
         k = model_parameters(ch[i][2], params, rec.channels)
         out.update(margin=float(b_ch[i] - b_named), parameter=ch[i][0], x=float(ch[i][1]),
-                   challenger_bic=float(b_ch[i]),
+                   value=float(ch[i][3][f"retune.{ch[i][0]}"]), challenger_bic=float(b_ch[i]),
                    challenger_within_noise=bool(map_within_noise(best[4], best[2], best[3], k)))
     return out

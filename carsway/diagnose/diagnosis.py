@@ -451,7 +451,7 @@ def _diagnose(recs, params, layout, config, notes, say, timings, t_start) -> Dia
         t = time.perf_counter()
         overlay = _report_simulation(sim, before, final, config, notes)
         timings["report_simulation"] = time.perf_counter() - t
-    improved = _improved_vehicle(params, final, verdict, notes)
+    improved = _improved_vehicle(params, final, verdict, notes, (decision or {}).get("challenge"))
     named = _named(final, verdict, params)
     say("operational modal analysis of the recorded swaying")
     t = time.perf_counter()
@@ -577,11 +577,22 @@ def _fit_pairs(pred, rec, config, mask, ref, cands, top, n_best: int = 3) -> lis
     return _cv_top(pred, rec, config, mask, out)[:1] + sorted(out, key=lambda f: f.bic)[1:] if out else []
 
 
-def _improved_vehicle(params, final, verdict, notes):
-    """The baseline file with the re-tuned values and the named mechanisms' parameters (if expressible)."""
+def _improved_vehicle(params, final, verdict, notes, challenge=None):
+    """The baseline file with the re-tuned values and the named mechanisms' parameters (if expressible).
+
+    Where rule 12 withdrew a name for a re-tune that fits within noise (verdict.py), the file carries that
+    re-tune: the challenger's parameter at its grid value (``challenge.challengers``).
+    """
     if final is None or verdict.outcome == "not_diagnosed":
         return None
-    p = retuned_params(params, final.theta)
+    theta = dict(final.theta)
+    if (challenge and verdict.outcome == "nothing_missing" and challenge.get("challenger_within_noise")
+            and any(r.startswith("withdrawn:") for r in verdict.reasons)):
+        d, x = challenge["parameter"], challenge["x"]
+        theta[f"retune.{d}"] = challenge.get("value", params.get(d) * (1.0 + params.uncertainty(d)) ** x)
+        notes.append(f"the improved file re-tunes {d} by {x:+g} stated uncertainties (the second-track "
+                     "check's grid point that fits; verdict rule 12)")
+    p = retuned_params(params, theta)
     for m in final.structure.mechanisms:
         q = m.vehicle(p, mechanism_theta(final.theta, m))
         if q is None:

@@ -69,3 +69,7 @@ def test_summary_says_why_within_noise_can_have_a_misfit():
     assert "tolerance" not in next(s for s in summary_lines(fits) if s.startswith("misfit"))
     named = {**d, "outcome": "mechanism", "headline": "missing physics: conicity"}
     assert "tolerance" not in next(s for s in summary_lines(named) if s.startswith("misfit"))
+    # a name withdrawn by rule 12: the misfit is the file's values', the fitting re-tune a second-track grid point
+    withdrawn = {**d, "verdict": {"reasons": ["best single candidate conicity: ...", "withdrawn: conicity was named"]}}
+    line = next(s for s in summary_lines(withdrawn) if s.startswith("misfit"))
+    assert "tolerance" not in line and line.endswith("fits within noise on a second track")

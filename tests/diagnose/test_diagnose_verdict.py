@@ -298,3 +298,25 @@ def test_a_name_a_simulated_re_tune_beats_on_a_second_track_is_withdrawn():
     assert challenge_wanted(decide(base, None, [good, tie]))
     fits = _fit((), quiet.n_valid, 2, 1.0, quiet)
     assert decide(fits, None, [good]).outcome == "nothing_missing" and not challenge_wanted(decide(fits, None, [good]))
+
+
+def test_a_withdrawn_name_leaves_the_re_tune_that_fits_in_the_improved_file():
+    """Rule 12's "nothing is missing: re-tuning X ... fits": the improved vehicle file carries X at the
+    challenger's value, so that `carsway simulate` runs the vehicle that fitted; without the withdrawal,
+    or where the challenger did not fit within noise, the file is the final fit's alone."""
+    from carsway.diagnose.diagnosis import _improved_vehicle
+    from carsway.diagnose.twin import twin_baseline
+
+    params = twin_baseline("original")
+    d = "primary.longitudinal_stiffness_npm"
+    value = params.get(d) / 1.5                      # -1 stated uncertainty (50 %) on the (1 + u)^x scale
+    ch = {"named": "conicity", "parameter": d, "x": -1.0, "value": value, "challenger_within_noise": True}
+    final = SimpleNamespace(theta={"track.level": 1.0}, structure=Structure())
+    withdrawn = SimpleNamespace(outcome="nothing_missing", headline="nothing is missing: re-tuning ...",
+                                reasons=("best single candidate conicity: ...", "withdrawn: conicity was named"))
+    notes = []
+    p = _improved_vehicle(params, final, withdrawn, notes, ch)
+    assert p.get(d) == value and any("re-tunes primary.longitudinal_stiffness_npm by -1" in n for n in notes)
+    for verdict, check in ((withdrawn, {**ch, "challenger_within_noise": False}),
+                           (SimpleNamespace(outcome="nothing_missing", headline="nothing is missing", reasons=()), ch)):
+        assert _improved_vehicle(params, final, verdict, [], check).get(d) == params.get(d)
