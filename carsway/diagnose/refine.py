@@ -499,10 +499,13 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         decision["challenge"] = ch
         checked_s = ch["simulated_s"]
         v = decide(**decision, params=params)
-        notes.append(f"second-track check (rule 11): {ch['named']} has a BIC lower by {ch['gain']:.1f} than the "
-                     f"{'re-tuned baseline' if against is retuned else 'baseline'}"
-                     + (f" and by {ch['margin']:.1f} than the best of {ch['items'] - 2} simulated re-tunes "
-                        f"({ch['parameter']} {ch['x']:+g} u)" if np.isfinite(ch["margin"]) else
+        def by(x, what):
+            return f"{'lower' if x >= 0 else 'higher'} by {abs(x):.1f} than {what}"
+
+        notes.append(f"second-track check (rules 11, 12): {ch['named']} has a BIC "
+                     + by(ch["gain"], "the re-tuned baseline" if against is retuned else "the baseline")
+                     + (" and " + by(ch["margin"], f"the best of {ch['items'] - 2} simulated re-tunes")
+                        + f" ({ch['parameter']} {ch['x']:+g} u)" if np.isfinite(ch["margin"]) else
                         " (no re-tune parameter to set against it)"))
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
