@@ -66,9 +66,9 @@ def main() -> None:
     print(f"{kept['truth'].case}: stored verdict {diag.verdict.outcome} {diag.verdict.best.key} "
           f"({diag.verdict.confidence}); second track (seed {ch['seed']}), {time.perf_counter() - t:.0f} s",
           file=sys.stderr)
-    labels = ["reference", f"named {ch['named']}"] + [f"{d} {x:+g} u" for d, x, _, _ in
-                                                      challengers(base, ref, a.parameters)]
-    structures = [ref.structure, diag.verdict.best.structure] + [c[2] for c in challengers(base, ref, a.parameters)]
+    grid = challengers(base, ref, a.parameters)
+    labels = ["reference", f"named {ch['named']}"] + [f"{d} {x:+g} u" for d, x, _, _ in grid]
+    structures = [ref.structure, diag.verdict.best.structure] + [st for _, _, st, _ in grid]
     print(f"{'item':52s} {'chi2':>8s} {'cells':>6s} {'BIC':>8s}")
     for lab, st, row in zip(labels, structures, seen["rows"]):
         bic = row[2] + model_parameters(st, base, rec.channels) * np.log(max(row[3], 2))

@@ -44,7 +44,7 @@ from carsway.diagnose.refine import simulate_and_refine
 from carsway.diagnose.simbackend import N_JOBS, NotSimulable, SimulationPredictor, simulation_available
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
-from carsway.diagnose.verdict import Verdict, decide, spectral_gain, within_noise
+from carsway.diagnose.verdict import Verdict, decide, spectral_gain, within_noise, withdrawn
 from carsway.errors import CarswayError
 from carsway.model.param_files import load_vehicle
 from carsway.model.params import VehicleParams
@@ -587,9 +587,9 @@ def _improved_vehicle(params, final, verdict, notes, challenge=None):
         return None
     theta = dict(final.theta)
     if (challenge and verdict.outcome == "nothing_missing" and challenge.get("challenger_within_noise")
-            and any(r.startswith("withdrawn:") for r in verdict.reasons)):
+            and withdrawn(verdict.reasons)):
         d, x = challenge["parameter"], challenge["x"]
-        theta[f"retune.{d}"] = challenge.get("value", params.get(d) * (1.0 + params.uncertainty(d)) ** x)
+        theta[f"retune.{d}"] = challenge["value"]
         notes.append(f"the improved file re-tunes {d} by {x:+g} stated uncertainties (the second-track "
                      "check's grid point that fits; verdict rule 12)")
     p = retuned_params(params, theta)

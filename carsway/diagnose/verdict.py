@@ -355,6 +355,15 @@ def challenge_wanted(v: "Verdict") -> bool:
     return v.outcome == "mechanism" and v.best is not None
 
 
+#: How rule 12's reason starts: :func:`withdrawn` finds it in a verdict's reasons.
+WITHDRAWN = "withdrawn: "
+
+
+def withdrawn(reasons) -> bool:
+    """Rule 12 withdrew the name of the verdict with these ``reasons`` (a Verdict's, or its ``to_dict``'s)."""
+    return any(r.startswith(WITHDRAWN) for r in reasons)
+
+
 def _withdrawn(v: "Verdict", ch, ref) -> "Verdict":
     """Rule 12: a name that a simulated re-tune of the file's own parameters beats on a second track is withdrawn."""
     if not ch or not challenge_wanted(v) or ch.get("named") != v.best.key:
@@ -363,7 +372,7 @@ def _withdrawn(v: "Verdict", ch, ref) -> "Verdict":
     if not (np.isfinite(margin) and margin <= -DELTA_BIC_NAME):
         return v
     moved = f"{ch['parameter']} by {ch['x']:+g} stated uncertainties"
-    why = (f"withdrawn: {v.best.key} was named, but on a second track realisation re-tuning {moved} fits better "
+    why = (f"{WITHDRAWN}{v.best.key} was named, but on a second track realisation re-tuning {moved} fits better "
            f"(BIC {-margin:.1f} below the name's): a file parameter within its uncertainty does what the "
            "mechanism did (the challenger is a grid point, so no parameter is reported mis-set)")
     if ch.get("challenger_within_noise"):
