@@ -176,10 +176,10 @@ def at_floor(diag, floor_db: float):
 
 
 def challenged(diag, base):
-    """``diag`` with rule 11's check (:func:`carsway.diagnose.challenge.challenge`) made now, where its
-    verdict names a mechanism and it was stored without that check, with the check of another name (the
-    rescore's rules can choose another) or with other challengers (before stop 21: four parameters, and
-    only for confident names).
+    """``diag`` with the second-track check (:func:`carsway.diagnose.challenge.challenge`) made now, where
+    its verdict wants one (rules 11-13) and it was stored without it, with the check of another name (the
+    rescore's rules can choose another), with other challengers (before stop 21: four parameters, and
+    only for confident names) or without rule 13's estimate (before stop 22) where rule 13 reads it.
 
     The one part of a rescore that simulates (about 25-50 s a case).  The check's residual mask is rebuilt
     from the stored maps (the cells valid in both the simulated reference and the spectral baseline),
@@ -188,20 +188,28 @@ def challenged(diag, base):
     from carsway.diagnose.challenge import MAX_CHALLENGE, challenge
     from carsway.diagnose.sensors import sensor_layout
     from carsway.diagnose.simbackend import SimulationPredictor
-    from carsway.diagnose.verdict import challenge_wanted, reference
+    from carsway.diagnose.verdict import challenge_wanted, reference, retune_wanted, withdrawn
 
     dec = diag.decision
+    if not dec or diag.recording is None or dec["baseline"] is None or dec["baseline"].backend != "simulation":
+        return diag
+    v = diag.verdict
     names = diag.sensitivity.top(MAX_CHALLENGE) if diag.sensitivity is not None else []
-    stored = (dec.get("challenge") or {}) if dec else {}
-    if (not dec or not challenge_wanted(diag.verdict) or diag.recording is None or dec["baseline"] is None
-            or dec["baseline"].backend != "simulation"
-            or (stored.get("named") == diag.verdict.best.key and stored.get("names") == list(names))):   # checked
+    stored = dec.get("challenge") or {}
+    named = v.best
+    if v.outcome == "nothing_missing" and withdrawn(v.reasons):     # rule 12 withdrew the stored check's name
+        named = next((c for c in tuple(dec["candidates"]) + tuple(dec["pairs"]) if c.key == stored.get("named")),
+                     None)
+    if named is None or not (challenge_wanted(v) or retune_wanted(v) or withdrawn(v.reasons)):
+        return diag
+    if (stored.get("named") == named.key and stored.get("names") == list(names)
+            and (challenge_wanted(v) or "estimate" in stored)):   # checked
         return diag
     ref = reference(dec["baseline"], dec["retuned"])
     rec, cfg = diag.recording, diag.config
     mask = ref.residuals.valid & (diag.baseline.residuals.valid if diag.baseline is not None else True)
     sim = SimulationPredictor(base, sensor_layout(base, rec.channels, cfg.sensors), rec, cfg)
-    ch = challenge(sim, rec, cfg, mask, base, ref, diag.verdict.best, names)
+    ch = challenge(sim, rec, cfg, mask, base, ref, named, names)
     return replace(diag, decision={**dec, "challenge": ch}).redecided(base)
 
 
@@ -221,7 +229,7 @@ def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
         checked = challenged(diag, base)
         if checked is not diag:
             ch = checked.decision["challenge"]
-            print(f"  {kept['truth'].case}: rule 11 check simulated ({ch['named']}: gain {ch['gain']:.1f}, "
+            print(f"  {kept['truth'].case}: second-track check simulated ({ch['named']}: gain {ch['gain']:.1f}, "
                   f"margin {ch['margin']:.1f})", file=sys.stderr, flush=True)
             diag = checked
         row = score(kept["truth"], diag)

@@ -22,9 +22,14 @@ batch of its own on a second track realisation (the configuration's seed plus ``
 One batch, so every item shares one internal step (the batch's smallest; ``simulation._step_limit``)
 and one track realisation: the comparisons are like with like.  The verdict rule
 (:func:`carsway.diagnose.verdict.decide`, rule 11) reads the result: the named structure must improve
-on the reference and on every challenger by ``DELTA_BIC_NAME``.  The challengers only contest a name:
-a parameter is never reported mis-set from them (a grid point moved on a null recording's noise would
-be a false mis-set; the simulated re-tune of the branch ``sim-retune2`` gave three on sixteen nulls).
+on the reference and on every challenger by ``DELTA_BIC_NAME``.  A grid point is never reported mis-set
+by itself (one moved on a null recording's noise would be a false mis-set; the simulated re-tune of the
+branch ``sim-retune2`` gave three on sixteen nulls).
+
+Where no mechanism is named and the reference misfits beyond noise, the same check runs for rule 13
+(a simulated re-tune, stop 22): the best parameter's value is estimated between its grid points
+(:func:`estimate`), and it is reported mis-set only where its grid point fits within noise and no other
+parameter comes close (``verdict.MISSET_DISTINCT_SHARE``).
 """
 
 from __future__ import annotations
@@ -70,8 +75,10 @@ def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
     ``sim`` is the stage's :class:`~carsway.diagnose.simbackend.SimulationPredictor` (its layout and speed
     bins are kept, the seed is not).  Returns the BICs (``k`` by :func:`model_parameters`) that rule 11
     reads: ``named``, ``gain`` (reference minus named), ``margin`` (best challenger minus named),
-    ``parameter`` and ``x`` of the best challenger, ``seed``, ``items`` (models simulated) and
-    ``simulated_s`` (vehicle motion simulated).
+    ``parameter``, ``x`` and ``value`` of the best challenger, ``challenger_within_noise``, ``seed``,
+    ``items`` (models simulated) and ``simulated_s`` (vehicle motion simulated); for rule 13 also
+    ``runner_up`` (the best challenger of another parameter: ``parameter``, ``x``, ``bic``) and
+    ``estimate`` (:func:`estimate` of the best challenger's parameter).
     """
     from carsway.diagnose.refine import _final_rows
     from carsway.diagnose.simbackend import SimulationPredictor
@@ -98,4 +105,73 @@ def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
         out.update(margin=float(b_ch[i] - b_named), parameter=ch[i][0], x=float(ch[i][1]),
                    value=float(ch[i][3][f"retune.{ch[i][0]}"]), challenger_bic=float(b_ch[i]),
                    challenger_within_noise=bool(map_within_noise(best[4], best[2], best[3], k)))
+        others = [j for j, c in enumerate(ch) if c[0] != ch[i][0]]
+        if others:
+            j = min(others, key=lambda j: b_ch[j])
+            out["runner_up"] = {"parameter": ch[j][0], "x": float(ch[j][1]), "bic": float(b_ch[j])}
+        line = [j for j, c in enumerate(ch) if c[0] == ch[i][0]]
+        out["estimate"] = estimate(params, ref, ch[i][0], [ch[j][1] for j in line],
+                                   [rows[0]] + [rows[2 + j] for j in line], rec, cfg, mask)
     return out
+
+
+def x_of(params, d: str, value: float) -> float:
+    """``value`` of file parameter ``d`` in stated uncertainties from the file's: ``x`` in ``v0 (1 + u)^x``."""
+    u, v0 = params.uncertainty(d), params.get(d)
+    return float(np.log(value / v0) / np.log1p(u))
+
+
+def vertex(x, chi2) -> float:
+    """The minimum of the parabola through the best point of ``(x, chi2)`` and its two neighbours in ``x``
+    (the two on one side at an end), clipped to the grid's ends (``STEPS``); the best point where that
+    parabola is not convex or there are fewer than three points.  Local, because chi^2 against a
+    parameter is far from a parabola over four stated uncertainties (the seventh suite run's
+    parameter-9017: +1187 in BIC at -1 u, -1030 at +1 u)."""
+    x, chi2 = np.asarray(x, float), np.asarray(chi2, float)
+    order = np.argsort(x)
+    x, chi2 = x[order], chi2[order]
+    i = int(np.argmin(chi2))
+    if len(x) >= 3:
+        j = min(max(i - 1, 0), len(x) - 3)
+        a, b, _ = np.polyfit(x[j:j + 3], chi2[j:j + 3], 2)
+        if a > 0:
+            return float(np.clip(-b / (2 * a), min(STEPS), max(STEPS)))
+    return float(x[i])
+
+
+def vertex_spread(x, per_bin, n_boot: int = 200, seed: int = 0) -> tuple[float, float]:
+    """:func:`vertex` of the chi^2 summed over speed bins (``per_bin``: points x bins), and its standard
+    deviation over ``n_boot`` resamples of the bins with replacement (NaN with fewer than three bins)."""
+    per_bin = np.asarray(per_bin, float)
+    xv = vertex(x, per_bin.sum(axis=1))
+    nb = per_bin.shape[1]
+    if nb < 3:
+        return xv, float("nan")
+    rng = np.random.default_rng(seed)
+    boot = [vertex(x, per_bin[:, rng.integers(0, nb, nb)].sum(axis=1)) for _ in range(n_boot)]
+    return xv, float(np.std(boot))
+
+
+def estimate(params, ref, d: str, xs, rows, rec, config, mask, n_boot: int = 200, seed: int = 0) -> dict:
+    """Rule 13's value of ``d``: the vertex of a parabola in ``x`` through the reference and ``d``'s grid.
+
+    ``rows``: the reference's row, then those of ``d`` at ``xs`` (stated uncertainties, ``challengers``).
+    The reference sits at ``d``'s value in it (the file's, or the spectral re-tune's).  :func:`vertex`
+    gives the estimate.  ``sd_x`` is the spread of the vertex over
+    bootstrap resamples of the speed bins (as :func:`carsway.diagnose.refine._bootstrap_sd`): the
+    curvature alone ignores that a second track would move it.  Returns ``x``, ``value``, ``sd_x``, ``sd``
+    (of the value, on the log scale's first order) and ``at_end`` (the vertex at a grid end).
+    """
+    from carsway.diagnose.refine import _chi2
+
+    x_ref = x_of(params, d, ref.theta.get(f"retune.{d}", params.get(d)))
+    ok = np.flatnonzero(mask.any(axis=(1, 2)))
+    per_bin = np.array([[_chi2(rec, r[5], r[6], r[1], config, mask, [b], profile=False)[0] for b in ok]
+                        for r in rows])
+    xv, sd_x = vertex_spread([x_ref] + [float(v) for v in xs], per_bin, n_boot, seed)
+    lo, hi = min(STEPS), max(STEPS)
+    spec = retune_spec(params, d)
+    u, v0 = params.uncertainty(d), params.get(d)
+    value = float(spec.clip(v0 * (1.0 + u) ** xv))
+    return {"parameter": d, "x": xv, "value": value, "sd_x": sd_x, "sd": value * np.log1p(u) * sd_x,
+            "at_end": bool(min(abs(xv - lo), abs(xv - hi)) < 1e-9)}

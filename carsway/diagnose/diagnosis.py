@@ -44,7 +44,7 @@ from carsway.diagnose.refine import simulate_and_refine
 from carsway.diagnose.simbackend import N_JOBS, NotSimulable, SimulationPredictor, simulation_available
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
-from carsway.diagnose.verdict import Verdict, decide, spectral_gain, within_noise, withdrawn
+from carsway.diagnose.verdict import Verdict, decide, simulated_retune, spectral_gain, within_noise, withdrawn
 from carsway.errors import CarswayError
 from carsway.model.param_files import load_vehicle
 from carsway.model.params import VehicleParams
@@ -580,18 +580,19 @@ def _fit_pairs(pred, rec, config, mask, ref, cands, top, n_best: int = 3) -> lis
 def _improved_vehicle(params, final, verdict, notes, challenge=None):
     """The baseline file with the re-tuned values and the named mechanisms' parameters (if expressible).
 
-    Where rule 12 withdrew a name for a re-tune that fits within noise (verdict.py), the file carries that
-    re-tune: the challenger's parameter at its grid value (``challenge.challengers``).
+    Where rule 12 withdrew a name for a re-tune that fits within noise, or rule 13 found one (verdict.py),
+    the file carries that re-tune: the challenger's parameter at its grid value (``challenge.challengers``),
+    the value that was simulated and fitted (rule 13's estimate between grid points is reported, not run).
     """
     if final is None or verdict.outcome == "not_diagnosed":
         return None
     theta = dict(final.theta)
     if (challenge and verdict.outcome == "nothing_missing" and challenge.get("challenger_within_noise")
-            and withdrawn(verdict.reasons)):
+            and (withdrawn(verdict.reasons) or simulated_retune(verdict.reasons))):
         d, x = challenge["parameter"], challenge["x"]
         theta[f"retune.{d}"] = challenge["value"]
         notes.append(f"the improved file re-tunes {d} by {x:+g} stated uncertainties (the second-track "
-                     "check's grid point that fits; verdict rule 12)")
+                     f"check's grid point that fits; verdict rule {12 if withdrawn(verdict.reasons) else 13})")
     p = retuned_params(params, theta)
     for m in final.structure.mechanisms:
         q = m.vehicle(p, mechanism_theta(final.theta, m))

@@ -48,7 +48,7 @@ from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
 from carsway.diagnose.trackfit import profile_track
 from carsway.diagnose.challenge import challenge
-from carsway.diagnose.verdict import challenge_wanted, decide, reference, spectral_gain
+from carsway.diagnose.verdict import challenge_wanted, decide, reference, retune_wanted, spectral_gain
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
 LOG_STEP = 0.4
@@ -333,6 +333,30 @@ def _choose(cands, config, notes, sig, cap: int | None = None) -> list:
     return chosen + [c for c in pool if _sensor_side(c)]
 
 
+def _check_note(ch: dict, retuned: bool, named: bool) -> str:
+    """The second-track check in one line: a name against its reference and re-tunes, or the re-tunes alone."""
+    def by(x, what):
+        return f"{'lower' if x >= 0 else 'higher'} by {abs(x):.1f} than {what}"
+
+    ref = "the re-tuned baseline" if retuned else "the baseline"
+    n = ch["items"] - 2
+    if not np.isfinite(ch["margin"]):
+        return (f"second-track check (rules 11-13): {ch['named']} has a BIC " + by(ch["gain"], ref)
+                + " (no re-tune parameter to set against it)")
+    best = f"{ch['parameter']} {ch['x']:+g} u"
+    if named:
+        return (f"second-track check (rules 11, 12): {ch['named']} has a BIC " + by(ch["gain"], ref) + " and "
+                + by(ch["margin"], f"the best of {n} simulated re-tunes") + f" ({best})")
+    run = ch.get("runner_up")
+    other = (f"; the best of another parameter, {run['parameter']} {run['x']:+g} u, "
+             + by(ch["reference_bic"] - run["bic"], ref)) if run else ""
+    est = ch.get("estimate") or {}
+    at = (f", estimated {est['x']:+.2f} +- {est['sd_x']:.2f} u between the grid points"
+          if est.get("parameter") == ch["parameter"] else "")
+    return (f"second-track check (rule 13): the best of {n} simulated re-tunes, {best}{at}, has a BIC "
+            + by(ch["reference_bic"] - ch["challenger_bic"], ref) + other)
+
+
 def _sensor_side(c) -> bool:
     return all(type(m).vehicle is Mechanism.vehicle for m in c.structure.mechanisms)
 
@@ -492,21 +516,16 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
     v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params, signature=sig,
                spectral_gain=gain)
     checked_s = 0.0
-    if challenge_wanted(v):
-        # rule 11: the name once more, in a batch of its own on a second track, against a simulated re-tune
+    if challenge_wanted(v) or retune_wanted(v):
+        # rules 11-13: the name (or the unexplained reference) once more, in a batch of its own on a second
+        # track, against simulated re-tunes
         against = reference(before, retuned)
+        named = v.outcome == "mechanism"
         ch = challenge(sim, rec, config, mask, params, against, v.best, retune_names)
         decision["challenge"] = ch
         checked_s = ch["simulated_s"]
         v = decide(**decision, params=params)
-        def by(x, what):
-            return f"{'lower' if x >= 0 else 'higher'} by {abs(x):.1f} than {what}"
-
-        notes.append(f"second-track check (rules 11, 12): {ch['named']} has a BIC "
-                     + by(ch["gain"], "the re-tuned baseline" if against is retuned else "the baseline")
-                     + (" and " + by(ch["margin"], f"the best of {ch['items'] - 2} simulated re-tunes")
-                        + f" ({ch['parameter']} {ch['x']:+g} u)" if np.isfinite(ch["margin"]) else
-                        " (no re-tune parameter to set against it)"))
+        notes.append(_check_note(ch, against is retuned, named))
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
         notes.append(f"the simulation reordered the candidates: the spectral model preferred {spectral_best}")

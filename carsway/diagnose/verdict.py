@@ -104,6 +104,27 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     time simulation is far more sensitive to such a parameter than the equivalent-linear ranking says
     (here 10-12 dB at 185 km/h in the swaying band for the stiffness alone).
 
+13. **A simulated re-tune names a mis-set parameter** (stop 22): where no mechanism is named and the
+    reference misfits beyond noise ("unexplained", or a name rule 12 withdrew), the second-track check
+    runs too.  If its best challenger improves on the reference by ``DELTA_BIC_NAME`` or more and no
+    other parameter comes close - the best challenger of another parameter gains less by at least
+    ``max(DELTA_BIC_NAME, MISSET_DISTINCT_SHARE * gain)`` - that parameter is the one the recording
+    points at: its value is estimated between the grid points (:func:`carsway.diagnose.challenge.estimate`,
+    a parabola through the reference and its grid, the spread over bootstrapped speed bins) and, where the
+    grid point fits within noise, the outcome is "nothing is missing, but X is mis-set" if the estimate is
+    more than one stated uncertainty and two of its standard deviations from the file's value
+    (:func:`carsway.diagnose.retune.mis_set`), else "nothing is missing: re-tuning X ... fits"; moderate,
+    low with the estimate at the end of the grid.  Where another parameter comes close and the grid point
+    fits within noise: "nothing is missing", low, both given, nothing mis-set (the recording cannot say
+    which).  Where it does not fit within noise the outcome stays "unexplained" and the headline adds
+    the parameter that reduces it most.  The share is relative because the track realisation's scatter
+    grows with the change (set on the seventh suite run, seeds 9000-9103, stored diagnoses through
+    ``benchmarks/challenge_stored.py``: the four "unexplained" parameter-only cases had the true parameter
+    best, the best other parameter 42-53 % behind it; the one "unexplained" null, null-9015 - five
+    parameters jittered by up to 0.6 stated uncertainties - had four parameters within 5 % of each other).
+    The suite's earlier runs never named a mis-set parameter (0/16 in the sixth and seventh): the spectral
+    re-tune, which rule 1 reads, fits four parameters of an equivalent-linear model.
+
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
 """
@@ -135,6 +156,8 @@ EDGE_FRACTION = 0.1
 #: A file parameter moved by at most this many stated uncertainties is a re-tune, not new physics (the
 #: re-tune itself is bounded to value (1 +- 2u)).
 RETUNE_UNCERTAINTIES = 2.0
+#: Rule 13: the best challenger of another parameter must gain at least this share of the best's gain less.
+MISSET_DISTINCT_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -347,12 +370,68 @@ def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, par
     v = _decide(baseline, retuned, candidates, pairs, mis_set, titles)
     v = _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
     v = _models_checked(v, spectral_gain)
-    return _challenge_checked(_withdrawn(v, challenge, reference(baseline, retuned)), challenge)
+    ref = reference(baseline, retuned)
+    return _simulated_retune(_challenge_checked(_withdrawn(v, challenge, ref), challenge), challenge, ref, params)
 
 
 def challenge_wanted(v: "Verdict") -> bool:
     """Rules 11 and 12 apply: a named mechanism, at any confidence (the simulation stage then runs the check)."""
     return v.outcome == "mechanism" and v.best is not None
+
+
+def retune_wanted(v: "Verdict") -> bool:
+    """Rule 13 applies: no name and a misfit beyond noise (the simulation stage then runs the check)."""
+    return v.outcome == "unexplained" and v.best is not None
+
+
+#: How rule 13's reason starts (:func:`simulated_retune` finds it).
+RETUNED = "re-tuned by simulation: "
+
+
+def simulated_retune(reasons) -> bool:
+    """Rule 13 turned the verdict with these ``reasons`` into "nothing is missing" with a simulated re-tune."""
+    return any(r.startswith(RETUNED) for r in reasons)
+
+
+def _simulated_retune(v: "Verdict", ch, ref, params) -> "Verdict":
+    """Rule 13: the second-track check's best re-tune, where it alone points at one parameter."""
+    if (not ch or params is None or ref is None or v.outcome == "mechanism" or not ch.get("parameter")
+            or not ch.get("estimate") or (v.outcome == "nothing_missing" and not withdrawn(v.reasons))):
+        return v
+    gain = ch["reference_bic"] - ch["challenger_bic"]
+    if not gain >= DELTA_BIC_NAME:
+        return v
+    run = ch.get("runner_up")
+    gain2 = ch["reference_bic"] - run["bic"] if run else float("-inf")
+    need = max(DELTA_BIC_NAME, MISSET_DISTINCT_SHARE * gain)
+    distinct = gain - gain2 >= need
+    d, est = ch["parameter"], ch["estimate"]
+    grid = f"{d} by {ch['x']:+g} stated uncertainties"
+    rival = (f"; {run['parameter']} by {run['x']:+g} gains {gain2:.1f}" if run else "")
+    why = (f"{RETUNED}on a second track realisation the reference with {grid} is {gain:.1f} lower in BIC"
+           f"{rival} (distinct needs {need:.1f} less)")
+    if not ch.get("challenger_within_noise"):
+        if not distinct or v.outcome != "unexplained" or withdrawn(v.reasons):
+            return v   # (rule 12's headline gives the challenger already)
+        return replace(v, headline=v.headline + f"; re-tuning {grid} reduces it most (BIC {gain:.1f} lower)",
+                       reasons=v.reasons + (why.replace(RETUNED, "simulated re-tune: ", 1)
+                                            + "; it does not fit within noise",))
+    if not distinct:
+        head = (f"nothing is missing: re-tuning {grid} within its uncertainty fits the recording, and "
+                f"{run['parameter']} does nearly as well (the recording cannot tell which is off)")
+        return Verdict("nothing_missing", head, "low", best=ref,
+                       reasons=v.reasons + (why + "; not distinct: nothing reported mis-set",))
+    where = f"estimate {est['x']:+.2f} +- {est['sd_x']:.2f} stated uncertainties"
+    moved = moved_parameters(params, {f"retune.{d}": est["value"]}, {f"retune.{d}": est["sd"]})
+    conf = "low" if est.get("at_end") else "moderate"
+    end = " (at the end of the re-tune's range)" if est.get("at_end") else ""
+    if moved:
+        head = (f"nothing is missing, but {d} is mis-set in the vehicle file: {est['value']:.4g} where the "
+                f"file says {params.get(d):.4g} ({where}){end}")
+    else:
+        head = f"nothing is missing: re-tuning {d} ({where}), within its uncertainty, fits the recording{end}"
+    return Verdict("nothing_missing", head, conf, best=ref, mis_set=tuple(moved),
+                   reasons=v.reasons + (why + f"; the grid point fits within noise; {where}",))
 
 
 #: How rule 12's reason starts: :func:`withdrawn` finds it in a verdict's reasons.

@@ -38,3 +38,54 @@ def test_a_parameter_without_a_stated_uncertainty_is_not_a_challenger():
     ref = SimpleNamespace(structure=Structure(), theta={})
     assert challengers(params, ref, ["geometry.half_wheelbase_m"]) == []  # a fixed dimension
     assert challengers(params, ref, []) == []
+
+
+def test_the_vertex_is_local_to_the_best_point_and_clipped_to_the_grid():
+    """Rule 13's estimate between grid points (carsway.diagnose.challenge.vertex).  The BIC differences are
+    the seventh suite run's parameter-9017 and null-9015 (reference at x = -0.15 and -0.11, grid at
+    -2, -1, +1, +2 stated uncertainties; benchmarks/challenge_stored.py on the stored diagnoses)."""
+    from carsway.diagnose.challenge import vertex
+
+    # an exact parabola with its minimum at 0.7: found wherever the points start
+    x = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+    assert vertex(x, 3.0 * (x - 0.7) ** 2 + 5.0) == pytest.approx(0.7)
+    assert vertex(x[::-1], (3.0 * (x - 0.7) ** 2)[::-1]) == pytest.approx(0.7)
+    # far from a parabola over the whole grid: the three points around the best decide
+    est = vertex([-0.15, -2, -1, 1, 2], [0.0, 1867.4, 1187.6, -1030.3, -1183.5])
+    assert 1.5 < est < 2.0                       # the truth: +1.50 u, the parabola through 1, 2 and -0.15
+    # the minimum beyond the grid's end is clipped to it; a concave triple gives the best point
+    assert vertex(x, -x) == max(STEPS)
+    assert vertex([0.0, 1.0, 2.0], [0.0, -1.0, -1.5]) == pytest.approx(2.0)
+    assert vertex([-1.0, 0.0, 1.0], [0.0, -2.0, 0.0]) == pytest.approx(0.0)
+    assert vertex([0.0, 1.0], [1.0, 0.0]) == 1.0
+
+
+def test_the_vertex_spread_comes_from_resampled_speed_bins():
+    from carsway.diagnose.challenge import vertex_spread
+
+    x = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+    same = np.repeat(((x - 0.5) ** 2)[:, None], 5, axis=1)          # every bin says 0.5
+    xv, sd = vertex_spread(x, same)
+    assert xv == pytest.approx(0.5) and sd == pytest.approx(0.0, abs=1e-12)
+    rng = np.random.default_rng(3)
+    split = np.stack([(x - m) ** 2 for m in rng.uniform(-1.5, 1.5, 6)], axis=1)   # bins disagree
+    xv, sd = vertex_spread(x, split)
+    assert sd > 0.2 and xv == pytest.approx(vertex_spread(x, split)[0])         # seeded: repeatable
+    assert np.isnan(vertex_spread(x, same[:, :2])[1])                           # two bins: no spread
+
+
+def test_the_check_is_noted_as_a_name_against_re_tunes_or_as_the_re_tunes_alone():
+    from carsway.diagnose.refine import _check_note
+
+    ch = {"named": "conicity", "gain": 103.6, "margin": -285.5, "parameter": "primary.longitudinal_stiffness_npm",
+          "x": -1.0, "items": 34, "reference_bic": 900.0, "challenger_bic": 510.9,
+          "runner_up": {"parameter": "creep.reduction", "x": 2.0, "bic": 800.0},
+          "estimate": {"parameter": "primary.longitudinal_stiffness_npm", "x": -1.23, "sd_x": 0.31}}
+    assert _check_note(ch, True, True) == (
+        "second-track check (rules 11, 12): conicity has a BIC lower by 103.6 than the re-tuned baseline and "
+        "higher by 285.5 than the best of 32 simulated re-tunes (primary.longitudinal_stiffness_npm -1 u)")
+    assert _check_note({**ch, "named": "baseline"}, False, False) == (
+        "second-track check (rule 13): the best of 32 simulated re-tunes, primary.longitudinal_stiffness_npm -1 u, "
+        "estimated -1.23 +- 0.31 u between the grid points, has a BIC lower by 389.1 than the baseline; the best "
+        "of another parameter, creep.reduction +2 u, lower by 100.0 than the baseline")
+    assert "no re-tune parameter" in _check_note({**ch, "margin": float("nan")}, False, True)

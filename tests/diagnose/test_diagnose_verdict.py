@@ -3,6 +3,7 @@
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from diagnose_helpers import plateau_features
 
@@ -317,6 +318,108 @@ def test_a_withdrawn_name_leaves_the_re_tune_that_fits_in_the_improved_file():
     notes = []
     p = _improved_vehicle(params, final, withdrawn, notes, ch)
     assert p.get(d) == value and any("re-tunes primary.longitudinal_stiffness_npm by -1" in n for n in notes)
+    # rule 13's "nothing is missing, but X is mis-set": the file carries the grid point that fitted
+    retuned = SimpleNamespace(outcome="nothing_missing", headline="nothing is missing, but ... is mis-set",
+                              reasons=("re-tuned by simulation: on a second track ...",))
+    notes = []
+    assert _improved_vehicle(params, final, retuned, notes, ch).get(d) == value
+    assert any("verdict rule 13" in n for n in notes)
     for verdict, check in ((withdrawn, {**ch, "challenger_within_noise": False}),
                            (SimpleNamespace(outcome="nothing_missing", headline="nothing is missing", reasons=()), ch)):
         assert _improved_vehicle(params, final, verdict, [], check).get(d) == params.get(d)
+
+
+def _retune_check(base, gain, gain2, within, x_est, sd_x=0.1, at_end=False, x=2.0):
+    """A second-track check of an unexplained reference (carsway.diagnose.challenge.challenge) with rule 13's
+    estimate: primary.longitudinal_stiffness_npm best, creep.reduction the best other parameter."""
+    from carsway.diagnose.twin import twin_baseline
+
+    params = twin_baseline("original")
+    d = "primary.longitudinal_stiffness_npm"
+    v0, u = params.get(d), params.uncertainty(d)
+    value = v0 * (1.0 + u) ** x_est
+    return params, {"named": base.key, "gain": 0.0, "margin": -gain, "parameter": d, "x": x,
+                    "value": v0 * (1.0 + u) ** x, "reference_bic": base.bic, "challenger_bic": base.bic - gain,
+                    "challenger_within_noise": within, "seed": 1, "items": 34,
+                    "runner_up": {"parameter": "creep.reduction", "x": -2.0, "bic": base.bic - gain2},
+                    "estimate": {"parameter": d, "x": x_est, "value": value, "sd_x": sd_x,
+                                 "sd": value * np.log1p(u) * sd_x, "at_end": at_end}}
+
+
+def test_a_simulated_re_tune_that_alone_fits_names_the_mis_set_parameter():
+    """Rule 13 (verdict.py): the seventh suite run's parameter-9017 (the primary longitudinal stiffness
+    1.5 stated uncertainties high) was "unexplained"; on the second track the stiffness at +2 u was 1183.5
+    lower in BIC than the reference and within noise, the best other parameter (creep.reduction -2 u)
+    555.7 lower (benchmarks/challenge_stored.py on the stored diagnosis).  The stiffness is reported
+    mis-set, at the estimate between grid points."""
+    from carsway.diagnose.verdict import DELTA_BIC_NAME, MISSET_DISTINCT_SHARE
+
+    _, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    partial = _fit((YawDamperUnloading(),), 2.5 * loud.n_valid, 4, 2.5, loud)
+    assert decide(base, None, [partial]).outcome == "unexplained"
+    params, ch = _retune_check(base, 1183.5, 555.7, True, 1.72)
+    v = decide(base, None, [partial], params=params, challenge=ch)
+    assert v.outcome == "nothing_missing" and v.confidence == "moderate" and v.named == () and v.best is base
+    assert [m["parameter"] for m in v.mis_set] == ["primary.longitudinal_stiffness_npm"]
+    assert v.mis_set[0]["fitted_value"] == pytest.approx(ch["estimate"]["value"])
+    assert "primary.longitudinal_stiffness_npm is mis-set in the vehicle file" in v.headline
+    assert "+1.72 +- 0.10 stated uncertainties" in v.headline
+    assert any(r.startswith("re-tuned by simulation: ") for r in v.reasons)
+    # within its stated uncertainty, or not two standard deviations from the file: a re-tune, nothing mis-set
+    for x_est, sd_x in ((0.8, 0.1), (1.5, 1.0)):
+        v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 1183.5, 555.7, True, x_est,
+                                                                                  sd_x)[1])
+        assert v.outcome == "nothing_missing" and v.mis_set == () and v.headline.startswith(
+            "nothing is missing: re-tuning primary.longitudinal_stiffness_npm")
+    # the estimate at the end of the grid: low
+    v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 164.7, 77.5, True, 2.0,
+                                                                              at_end=True)[1])
+    assert v.outcome == "nothing_missing" and v.confidence == "low" and "end of the re-tune's range" in v.headline
+    # another parameter close behind (the seventh run's null-9015: 1964.1 and 1919.3): nothing mis-set, low
+    v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 1964.1, 1919.3, True, -1.5,
+                                                                              x=-1.0)[1])
+    assert v.outcome == "nothing_missing" and v.confidence == "low" and v.mis_set == ()
+    assert "creep.reduction does nearly as well" in v.headline
+    # distinct is max(DELTA_BIC_NAME, share * gain) ahead of the other parameter
+    gain = 1000.0
+    edge = gain - MISSET_DISTINCT_SHARE * gain
+    for gain2, distinct in ((edge, True), (edge + 0.1, False)):
+        v = decide(base, None, [partial], params=params, challenge=_retune_check(base, gain, gain2, True, 1.72)[1])
+        assert (v.mis_set != ()) is distinct
+    v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 30.0, 30.0 - DELTA_BIC_NAME + 0.1,
+                                                                              True, 1.72)[1])
+    assert v.mis_set == ()
+    # not within noise: still unexplained, the parameter that reduces it most in the headline, nothing mis-set
+    v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 870.5, 458.9, False, -2.0,
+                                                                              at_end=True, x=-2.0)[1])
+    assert v.outcome == "unexplained" and v.mis_set == ()
+    assert v.headline.startswith("unexplained residual") and "reduces it most (BIC 870.5 lower)" in v.headline
+    # too small a gain, no estimate (a check stored before rule 13), or no vehicle: rule 13 does not apply
+    plain = decide(base, None, [partial])
+    for check, p in ((_retune_check(base, DELTA_BIC_NAME - 0.1, 0.0, True, 1.72)[1], params),
+                     ({**ch, "estimate": None}, params), (ch, None)):
+        v = decide(base, None, [partial], params=p, challenge=check)
+        assert (v.outcome, v.headline, v.mis_set) == (plain.outcome, plain.headline, plain.mis_set)
+
+
+def test_rule_13_leaves_names_alone_and_adds_to_a_withdrawal():
+    """A named mechanism is rules 11 and 12's; a name rule 12 withdrew for a re-tune within noise gets the
+    mis-set parameter where the re-tune points at one alone."""
+    _, loud = _maps()
+    quiet, _ = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    good = _fit((YawDamperUnloading(),), quiet.n_valid, 4, 1.0, quiet)
+    good.theta = {"yaw_damper_unloading.unloading_velocity_mps": 0.004, "yaw_damper_unloading.c2_ratio": 0.01}
+    params, ch = _retune_check(base, 1183.5, 555.7, True, 1.72)
+    named = {**ch, "named": "yaw_damper_unloading", "gain": 1500.0, "margin": 50.0}
+    v = decide(base, None, [good], params=params, challenge=named)
+    assert v.outcome == "mechanism" and v.confidence == "high" and v.mis_set == ()
+    beaten = {**named, "margin": -200.0}
+    v = decide(base, None, [good], params=params, challenge=beaten)
+    assert v.outcome == "nothing_missing" and [m["parameter"] for m in v.mis_set] == [ch["parameter"]]
+    assert any(r.startswith("withdrawn: ") for r in v.reasons) and any(r.startswith("re-tuned by simulation")
+                                                                        for r in v.reasons)
+    # withdrawn as unexplained: rule 12's headline names the challenger already
+    v12 = decide(base, None, [good], params=params, challenge={**beaten, "challenger_within_noise": False})
+    assert v12.outcome == "unexplained" and v12.headline.count(ch["parameter"]) == 1

@@ -85,9 +85,10 @@ def test_run_simulates_whole_plan_batches_on_their_tracks(suite, monkeypatch, tm
 
 def test_a_rescore_simulates_the_check_only_for_a_name_stored_without_it(suite, monkeypatch):
     """Rules 11 and 12 check every name made by simulation (low confidence too, since stop 21), against
-    the MAX_CHALLENGE most influential parameters: a rescore simulates the check where the stored one is
-    missing, was made for another name or with other challengers (before stop 21: four, names not
-    stored), and nowhere else."""
+    the MAX_CHALLENGE most influential parameters; rule 13 (stop 22) an unexplained reference, or a
+    withdrawn name, with an estimate of the best parameter: a rescore simulates the check where the
+    stored one is missing, was made for another name or with other challengers (before stop 21: four,
+    names not stored), lacks the estimate where rule 13 reads it, and nowhere else."""
     from types import SimpleNamespace
 
     import carsway.diagnose.challenge as challenge_mod
@@ -101,21 +102,32 @@ def test_a_rescore_simulates_the_check_only_for_a_name_stored_without_it(suite, 
     monkeypatch.setattr(challenge_mod, "challenge", no_simulation)
     monkeypatch.setattr("carsway.diagnose.simbackend.SimulationPredictor", lambda *a, **k: None)
     monkeypatch.setattr("carsway.diagnose.sensors.sensor_layout", lambda *a, **k: None)
-    sim_fit = SimpleNamespace(backend="simulation", residuals=SimpleNamespace(valid=True))
+    sim_fit = SimpleNamespace(backend="simulation", residuals=SimpleNamespace(valid=True), key="baseline")
+    conicity = SimpleNamespace(key="conicity")
     sens = SimpleNamespace(top=lambda n: ["carbody.yaw_inertia_kgm2", "primary.longitudinal_stiffness_npm"][:n])
-    named = SimpleNamespace(outcome="mechanism", confidence="high", best=SimpleNamespace(key="conicity"))
-    low = SimpleNamespace(outcome="mechanism", confidence="low", best=named.best)
+    named = SimpleNamespace(outcome="mechanism", confidence="high", best=conicity, reasons=())
+    low = SimpleNamespace(outcome="mechanism", confidence="low", best=named.best, reasons=())
+    unexplained = SimpleNamespace(outcome="unexplained", confidence="n/a", best=sim_fit, reasons=())
+    gone = SimpleNamespace(outcome="nothing_missing", confidence="moderate", best=sim_fit,
+                           reasons=("withdrawn: conicity was named",))
+    fits = SimpleNamespace(outcome="nothing_missing", confidence="high", best=sim_fit, reasons=())
     checked = {"named": "conicity", "names": sens.top(challenge_mod.MAX_CHALLENGE)}
+    estimated = {**checked, "estimate": {"parameter": "carbody.yaw_inertia_kgm2"}}
 
     def diag(decision, verdict):
-        return SimpleNamespace(decision={"retuned": None, **decision} if decision else decision, verdict=verdict,
+        return SimpleNamespace(decision={"retuned": None, "candidates": (conicity,), "pairs": (), **decision}
+                               if decision else decision, verdict=verdict,
                                recording=SimpleNamespace(channels=()), sensitivity=sens, baseline=None,
                                config=SimpleNamespace(sensors=None))
 
     for decision, verdict in (
             ({"baseline": sim_fit, "challenge": checked}, named),                # checked when it ran
             ({"baseline": sim_fit, "challenge": checked}, low),
-            ({"baseline": sim_fit}, SimpleNamespace(outcome="unexplained", confidence="n/a", best=None)),
+            ({"baseline": sim_fit, "challenge": {**checked, "named": "baseline", "estimate": {}}}, unexplained),
+            ({"baseline": sim_fit, "challenge": estimated}, gone),
+            ({"baseline": sim_fit}, fits),                                        # within noise: no check
+            ({"baseline": sim_fit}, SimpleNamespace(outcome="unexplained", confidence="n/a", best=None,
+                                                    reasons=())),
             ({"baseline": SimpleNamespace(backend="spectral")}, named),          # named by the spectral model
             ({}, named)):
         d = diag(decision, verdict)
@@ -124,7 +136,9 @@ def test_a_rescore_simulates_the_check_only_for_a_name_stored_without_it(suite, 
             ({"baseline": sim_fit}, low),                                         # a low name: checked now
             ({"baseline": sim_fit}, named),
             ({"baseline": sim_fit, "challenge": {"named": "conicity"}}, named),   # stored with four, unnamed
-            ({"baseline": sim_fit, "challenge": {**checked, "named": "bump_stop"}}, named)):
+            ({"baseline": sim_fit, "challenge": {**checked, "named": "bump_stop"}}, named),
+            ({"baseline": sim_fit}, unexplained),                                 # rule 13, stored before it
+            ({"baseline": sim_fit, "challenge": checked}, gone)):                 # withdrawn, no estimate
         with pytest.raises(Simulated):
             suite.challenged(diag(decision, verdict), base=None)
 
