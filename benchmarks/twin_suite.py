@@ -185,7 +185,7 @@ def challenged(diag, base):
     from the stored maps (the cells valid in both the simulated reference and the spectral baseline),
     which may differ from the run's in a cell whose model was unstable.
     """
-    from carsway.diagnose.challenge import MAX_CHALLENGE, challenge
+    from carsway.diagnose.challenge import MAX_CHALLENGE, challenge, retune_check, screen_bins
     from carsway.diagnose.sensors import sensor_layout
     from carsway.diagnose.simbackend import SimulationPredictor
     from carsway.diagnose.verdict import challenge_wanted, reference, retune_wanted, withdrawn
@@ -209,7 +209,10 @@ def challenged(diag, base):
     rec, cfg = diag.recording, diag.config
     mask = ref.residuals.valid & (diag.baseline.residuals.valid if diag.baseline is not None else True)
     sim = SimulationPredictor(base, sensor_layout(base, rec.channels, cfg.sensors), rec, cfg)
-    ch = challenge(sim, rec, cfg, mask, base, ref, named, names)
+    if challenge_wanted(v) or withdrawn(v.reasons):
+        ch = challenge(sim, rec, cfg, mask, base, ref, named, names)
+    else:   # rule 13, as the simulation stage runs it (refine.simulate_and_refine)
+        ch = retune_check(sim, rec, cfg, mask, base, ref, names, screen_bins(diag.baseline, mask))
     return replace(diag, decision={**dec, "challenge": ch}).redecided(base)
 
 

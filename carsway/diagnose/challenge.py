@@ -115,6 +115,45 @@ def challenge(sim, rec, config, mask, params, ref, named, names) -> dict:
     return out
 
 
+def screen_bins(nuis, mask) -> np.ndarray:
+    """The speed bins where the mismatch is: those with a significant cell of the spectral baseline
+    ``nuis``, and the first usable bin (all usable bins where none is significant).  The simulation
+    stage's scan and design run there (:func:`carsway.diagnose.refine.simulate_and_refine`)."""
+    ok = np.flatnonzero(mask.any(axis=(1, 2)))
+    hit = np.flatnonzero(nuis.residuals.significant.any(axis=(1, 2)) & mask.any(axis=(1, 2)))
+    return np.unique(np.concatenate([hit, ok[:1]])) if hit.size else ok
+
+
+def retune_check(sim, rec, config, mask, params, ref, names, bins=None) -> dict:
+    """Rule 13's second-track check of an unexplained reference: :func:`challenge` of the reference against
+    itself, every challenger, in the speed bins ``bins`` (:func:`screen_bins`: where the mismatch is;
+    None: every bin).
+
+    In every bin the check cost a 30-minute recording's diagnosis 58 s more (benchmarks/bench_diagnose.py,
+    stop 22: 213 s against the 180 s target; seven speed bins, the mismatch in three; a batch costs about
+    its bins x length, its members add little).  So it runs where the mismatch is; bins without a
+    significant cell fit within noise already and are not judged again - a re-tune that mends the
+    mismatch and spoils such a bin would pass (a limit, docs/diagnose.md).  Not shorter: on the seventh
+    suite run's stored diagnoses the design's 60 s in every bin found none of the four mis-set
+    parameters the finals' 100 s found (parameter-9017 no longer within noise, parameter-9026 another
+    parameter best, parameter-9027 and -9031 a rival within 25 %), and a screen at the scan's 42 s lost
+    outside-9090's lateral damper (870 lower in BIC at -2 stated uncertainties at 100 s) - near an
+    instability short segments scatter (:class:`DiagnoseConfig`).  The reference is simulated in the
+    same batch and bins, so the comparison stays like with like.  Returns :func:`challenge`'s keys
+    (``named`` the reference, ``gain`` 0), ``segment_s`` and ``bins``; an empty dict without challengers.
+    """
+    from types import SimpleNamespace
+
+    if not challengers(params, ref, names):
+        return {}
+    every = np.asarray(sim.bins, int)
+    bins = every if bins is None else np.intersect1d(np.asarray(bins, int), every)
+    sub = np.zeros_like(mask)
+    sub[bins] = mask[bins]
+    ch = challenge(SimpleNamespace(layout=sim.layout, bins=bins), rec, config, sub, params, ref, ref, names)
+    return {**ch, "segment_s": float(config.sim_segment_s), "bins": [int(b) for b in bins]}
+
+
 def x_of(params, d: str, value: float) -> float:
     """``value`` of file parameter ``d`` in stated uncertainties from the file's: ``x`` in ``v0 (1 + u)^x``."""
     u, v0 = params.uncertainty(d), params.get(d)

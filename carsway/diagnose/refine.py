@@ -47,7 +47,7 @@ from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, s
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
 from carsway.diagnose.trackfit import profile_track
-from carsway.diagnose.challenge import challenge
+from carsway.diagnose.challenge import challenge, retune_check, screen_bins
 from carsway.diagnose.verdict import challenge_wanted, decide, reference, retune_wanted, spectral_gain
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
@@ -347,14 +347,16 @@ def _check_note(ch: dict, retuned: bool, named: bool) -> str:
     if named:
         return (f"second-track check (rules 11, 12): {ch['named']} has a BIC " + by(ch["gain"], ref) + " and "
                 + by(ch["margin"], f"the best of {n} simulated re-tunes") + f" ({best})")
+    how = (f" ({ch['segment_s']:g} s in {len(ch['bins'])} speed bin(s))" if ch.get("segment_s") and ch.get("bins")
+           else "")
     run = ch.get("runner_up")
     other = (f"; the best of another parameter, {run['parameter']} {run['x']:+g} u, "
              + by(ch["reference_bic"] - run["bic"], ref)) if run else ""
     est = ch.get("estimate") or {}
     at = (f", estimated {est['x']:+.2f} +- {est['sd_x']:.2f} u between the grid points"
           if est.get("parameter") == ch["parameter"] else "")
-    return (f"second-track check (rule 13): the best of {n} simulated re-tunes, {best}{at}, has a BIC "
-            + by(ch["reference_bic"] - ch["challenger_bic"], ref) + other)
+    return (f"second-track check (rule 13): the best of {n} simulated re-tunes{how}, "
+            f"{best}{at}, has a BIC " + by(ch["reference_bic"] - ch["challenger_bic"], ref) + other)
 
 
 def _sensor_side(c) -> bool:
@@ -380,8 +382,7 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
     common = {k: ref.theta[k] for k in track_keys if k in ref.theta}
     chosen = _choose(cands, config, notes, sig)
     ok_bins = np.flatnonzero(mask.any(axis=(1, 2)))
-    hit = np.flatnonzero(nuis.residuals.significant.any(axis=(1, 2)) & mask.any(axis=(1, 2)))
-    design_bins = np.unique(np.concatenate([hit, ok_bins[:1]])) if hit.size else ok_bins
+    design_bins = screen_bins(nuis, mask)
     dsim = SimulationPredictor(params, layout, rec, config, bins=design_bins)
     dmask = np.zeros_like(mask)
     dmask[design_bins] = mask[design_bins]
@@ -521,11 +522,13 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         # track, against simulated re-tunes
         against = reference(before, retuned)
         named = v.outcome == "mechanism"
-        ch = challenge(sim, rec, config, mask, params, against, v.best, retune_names)
-        decision["challenge"] = ch
-        checked_s = ch["simulated_s"]
-        v = decide(**decision, params=params)
-        notes.append(_check_note(ch, against is retuned, named))
+        ch = (challenge(sim, rec, config, mask, params, against, v.best, retune_names) if named else
+              retune_check(sim, rec, config, mask, params, against, retune_names, design_bins))
+        if ch:
+            decision["challenge"] = ch
+            checked_s = ch["simulated_s"]
+            v = decide(**decision, params=params)
+            notes.append(_check_note(ch, against is retuned, named))
     spectral_best = min(cands, key=lambda c: c.bic).key if cands else None
     if v.outcome == "mechanism" and spectral_best and spectral_best not in [m.key for m in v.best.structure.mechanisms]:
         notes.append(f"the simulation reordered the candidates: the spectral model preferred {spectral_best}")

@@ -89,3 +89,36 @@ def test_the_check_is_noted_as_a_name_against_re_tunes_or_as_the_re_tunes_alone(
         "estimated -1.23 +- 0.31 u between the grid points, has a BIC lower by 389.1 than the baseline; the best "
         "of another parameter, creep.reduction +2 u, lower by 100.0 than the baseline")
     assert "no re-tune parameter" in _check_note({**ch, "margin": float("nan")}, False, True)
+
+
+def test_rule_13s_check_runs_where_the_mismatch_is(monkeypatch):
+    """challenge.retune_check: the reference against itself, in the screen bins (the spectral baseline's
+    significant ones and the first usable one), with the other bins masked out."""
+    import carsway.diagnose.challenge as mod
+
+    seen = {}
+
+    def fake(sim, rec, config, mask, params, ref, named, names):
+        seen.update(bins=list(sim.bins), mask=mask.copy(), named=named)
+        return {"named": named.key, "items": 34}
+
+    monkeypatch.setattr(mod, "challenge", fake)
+    params = twin_baseline("original")
+    ref = SimpleNamespace(structure=Structure(), theta={}, key="baseline")
+    mask = np.ones((5, 2, 3), bool)
+    mask[2] = False                                     # a bin without usable cells
+    sig = np.zeros((5, 2, 3), bool)
+    sig[3, 1, 2] = True
+    nuis = SimpleNamespace(residuals=SimpleNamespace(significant=sig))
+    bins = mod.screen_bins(nuis, mask)
+    assert list(bins) == [0, 3]
+    sim = SimpleNamespace(layout=None, bins=np.arange(5))
+    out = mod.retune_check(sim, None, SimpleNamespace(sim_segment_s=100.0), mask, params, ref,
+                           ["carbody.yaw_inertia_kgm2"], bins)
+    assert seen["bins"] == [0, 3] and seen["named"] is ref and out["bins"] == [0, 3] and out["segment_s"] == 100.0
+    assert seen["mask"][[0, 3]].all() and not seen["mask"][[1, 2, 4]].any()
+    mod.retune_check(sim, None, SimpleNamespace(sim_segment_s=100.0), mask, params, ref, ["carbody.yaw_inertia_kgm2"])
+    assert seen["bins"] == [0, 1, 2, 3, 4]              # no screen: every bin
+    assert mod.retune_check(sim, None, None, mask, params, ref, ["geometry.half_wheelbase_m"]) == {}
+    # nothing significant: every usable bin
+    assert list(mod.screen_bins(SimpleNamespace(residuals=SimpleNamespace(significant=sig & False)), mask)) == [0, 1, 3, 4]

@@ -100,6 +100,8 @@ def test_a_rescore_simulates_the_check_only_for_a_name_stored_without_it(suite, 
         raise Simulated
 
     monkeypatch.setattr(challenge_mod, "challenge", no_simulation)
+    monkeypatch.setattr(challenge_mod, "retune_check", no_simulation)
+    monkeypatch.setattr(challenge_mod, "screen_bins", lambda *a, **k: None)
     monkeypatch.setattr("carsway.diagnose.simbackend.SimulationPredictor", lambda *a, **k: None)
     monkeypatch.setattr("carsway.diagnose.sensors.sensor_layout", lambda *a, **k: None)
     sim_fit = SimpleNamespace(backend="simulation", residuals=SimpleNamespace(valid=True), key="baseline")
