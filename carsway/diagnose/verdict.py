@@ -106,7 +106,8 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
 
 13. **A simulated re-tune names a mis-set parameter** (stop 22): where no mechanism is named and the
     reference misfits beyond noise ("unexplained", or a name rule 12 withdrew), the second-track check
-    runs too.  If its best challenger improves on the reference by ``DELTA_BIC_NAME`` or more and no
+    runs too (for an unexplained reference in the speed bins where the mismatch is,
+    :func:`carsway.diagnose.challenge.retune_check`).  If its best challenger improves on the reference by ``DELTA_BIC_NAME`` or more and no
     other parameter comes close - the best challenger of another parameter gains less by at least
     ``max(DELTA_BIC_NAME, MISSET_DISTINCT_SHARE * gain)`` - that parameter is the one the recording
     points at: its value is estimated between the grid points (:func:`carsway.diagnose.challenge.estimate`,
