@@ -418,7 +418,7 @@ def _simulated_retune(v: "Verdict", ch, ref, params) -> "Verdict":
                        reasons=v.reasons + (why.replace(RETUNED, "simulated re-tune: ", 1)
                                             + "; it does not fit within noise",))
     if not distinct:
-        head = (f"nothing is missing: re-tuning {grid} within its uncertainty fits the recording, and "
+        head = (f"nothing is missing: re-tuning {grid} fits the recording within noise, and "
                 f"{run['parameter']} does nearly as well (the recording cannot tell which is off)")
         return Verdict("nothing_missing", head, "low", best=ref,
                        reasons=v.reasons + (why + "; not distinct: nothing reported mis-set",))
