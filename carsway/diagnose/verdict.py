@@ -430,7 +430,13 @@ def _simulated_retune(v: "Verdict", ch, ref, params) -> "Verdict":
         head = (f"nothing is missing, but {d} is mis-set in the vehicle file: {est['value']:.4g} where the "
                 f"file says {params.get(d):.4g} ({where}){end}")
     else:
-        head = f"nothing is missing: re-tuning {d} ({where}), within its uncertainty, fits the recording{end}"
+        if abs(est["x"]) <= 1.0:
+            why_not = "within its stated uncertainty"
+        elif est.get("sd") is None or not np.isfinite(est["sd"]):
+            why_not = "too few speed bins for its spread, so not reported mis-set"
+        else:
+            why_not = "not two standard deviations from the file's value, so not reported mis-set"
+        head = f"nothing is missing: re-tuning {d} ({where}; {why_not}) fits the recording within noise{end}"
     return Verdict("nothing_missing", head, conf, best=ref, mis_set=tuple(moved),
                    reasons=v.reasons + (why + f"; the grid point fits within noise; {where}",))
 

@@ -367,11 +367,12 @@ def test_a_simulated_re_tune_that_alone_fits_names_the_mis_set_parameter():
     assert "+1.72 +- 0.10 stated uncertainties" in v.headline
     assert any(r.startswith("re-tuned by simulation: ") for r in v.reasons)
     # within its stated uncertainty, or not two standard deviations from the file: a re-tune, nothing mis-set
-    for x_est, sd_x in ((0.8, 0.1), (1.5, 1.0)):
+    for x_est, sd_x, why in ((0.8, 0.1, "within its stated uncertainty"), (1.5, 1.0, "not two standard deviations"),
+                             (1.79, float("nan"), "too few speed bins")):   # nan: the ninth run's parameter-10031
         v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 1183.5, 555.7, True, x_est,
                                                                                   sd_x)[1])
         assert v.outcome == "nothing_missing" and v.mis_set == () and v.headline.startswith(
-            "nothing is missing: re-tuning primary.longitudinal_stiffness_npm")
+            "nothing is missing: re-tuning primary.longitudinal_stiffness_npm") and why in v.headline
     # the estimate at the end of the grid: low
     v = decide(base, None, [partial], params=params, challenge=_retune_check(base, 164.7, 77.5, True, 2.0,
                                                                               at_end=True)[1])
