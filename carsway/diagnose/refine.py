@@ -333,6 +333,55 @@ def _choose(cands, config, notes, sig, cap: int | None = None) -> list:
     return chosen + [c for c in pool if _sensor_side(c)]
 
 
+def _retuned_as(c: FitResult, ref: FitResult | None, params, channels) -> FitResult:
+    """Candidate ``c`` with the re-tune of ``ref`` (its re-tuned values and their sd), or with the file's
+    values where ``ref`` is None: the structure the simulation fits.
+
+    The spectral candidates keep the first ``diagnosis.CANDIDATE_RETUNE`` of the reference's re-tuned
+    parameters (at the reference's values; their fits move the mechanism only).  That nests neither the
+    re-tuned baseline nor the file, and in the ninth twin run it hid a mechanism: mechanism-10034
+    (conicity 0.0114) kept three of four re-tuned values, not the creep reduction to 0.57 that stood in for
+    the low conicity, and simulated 93 in BIC worse than the re-tuned baseline; the same conicity with the
+    reference's four re-tuned values was 164 better, with the file's values 116 better (one track
+    realisation, /tmp/exp34.py of stop 23), and the diagnosis said "nothing is missing".  A candidate
+    nested in the reference it is compared with (rule 2) fits at least as well at its mechanism's neutral
+    value, up to the simulation's scatter.  ``chi2`` and ``bic`` stay the spectral fit's, recounted.
+    """
+    st = Structure(mechanisms=c.structure.mechanisms, retune=tuple(ref.structure.retune) if ref is not None else ())
+    th = {k: v for k, v in c.theta.items() if not k.startswith("retune.")}
+    sd = {k: v for k, v in c.sd.items() if not k.startswith("retune.")}
+    if ref is not None:
+        th.update({k: v for k, v in ref.theta.items() if k.startswith("retune.")})
+        sd.update({k: v for k, v in ref.sd.items() if k.startswith("retune.")})
+    k = model_parameters(st, params, channels)
+    return replace(c, structure=st, theta=th, sd=sd, n_params=k, bic=c.chi2 + k * np.log(max(c.n_cells, 2)))
+
+
+def _file_variants(dsim, rec, config, dmask, chosen, scan_best, params, notes) -> list:
+    """Each scanned candidate at its scan optimum with the file's values in place of the reference's
+    re-tune, in one batch of the scan's length: where that is lower in BIC (``k`` smaller by the re-tuned
+    parameters) the candidate goes on without the re-tune (``chosen`` is changed in place).  The hidden
+    mechanism of a twin case sits on the file's values, and a re-tune fitted without it can stand in for
+    part of it and be wrong with it.  Returns ``scan_best`` for the candidates that changed."""
+    n = max(int(dmask.sum()), 2)
+    alt = [(j, _retuned_as(chosen[j], None, params, rec.channels), th) for _, j, th in scan_best]
+    items = [(a.structure, {k: v for k, v in th.items() if not k.startswith("retune.")}) for _, a, th in alt]
+    feats = dsim.features_many(items, segment_s=SCAN_FRACTION * config.sim_design_s)
+    out, moved = [], []
+    for (chi, j, th), (_, a, _), it, (fs, stab) in zip(scan_best, alt, items, feats):
+        chi_f = _chi2(rec, fs, stab, it[1], config, dmask)[0]
+        if chi_f + a.n_params * np.log(n) < chi + chosen[j].n_params * np.log(n):
+            chosen[j] = a
+            out.append((float(chi_f), j, it[1]))
+            moved.append(a.key)
+        else:
+            out.append((chi, j, th))
+    if moved:
+        notes.append(f"fitted by simulation on the file's values, not the re-tuned ones (lower BIC in the scan): "
+                     f"{', '.join(moved)}")
+    return out
+
+
 def _check_note(ch: dict, retuned: bool, named: bool) -> str:
     """The second-track check in one line: a name against its reference and re-tunes, or the re-tunes alone."""
     def by(x, what):
@@ -380,7 +429,10 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
     sim = sim or SimulationPredictor(params, layout, rec, config)
     track_keys = ("track.level", "track.slope") + tuple(f"noise.{c}" for c in rec.channels)
     common = {k: ref.theta[k] for k in track_keys if k in ref.theta}
-    chosen = _choose(cands, config, notes, sig)
+    # the re-tuned baseline is simulated only if re-tuning helped the spectral model clearly
+    has_retune = ref is not nuis and nuis.bic - ref.bic > 10.0
+    chosen = [_retuned_as(c, ref if has_retune else None, params, rec.channels)
+              for c in _choose(cands, config, notes, sig)]
     ok_bins = np.flatnonzero(mask.any(axis=(1, 2)))
     design_bins = screen_bins(nuis, mask)
     dsim = SimulationPredictor(params, layout, rec, config, bins=design_bins)
@@ -401,6 +453,8 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         chi = [_chi2(rec, feats[i][0], feats[i][1], items[i][1], config, dmask)[0] for i in idx]
         b = idx[int(np.argmin(chi))]
         scan_best.append((float(np.min(chi)), j, items[b][1]))
+    if has_retune:
+        scan_best = _file_variants(dsim, rec, config, dmask, chosen, scan_best, params, notes)
     scan_best.sort(key=lambda t: t[0] + chosen[t[1]].n_params * np.log(max(int(dmask.sum()), 2)))
     # --- 2: local design around the best structures' scan optima ---------------------------------------------
     top = scan_best[:config.max_candidates]
@@ -439,8 +493,6 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
     # and a bootstrap over speed bins its uncertainty
     base_th = {**start_theta(Structure(), params, rec.channels, nuis.theta), **common}
     final_items = [(Structure(), base_th)]
-    # the re-tuned baseline is simulated only if re-tuning helped the spectral model clearly
-    has_retune = ref is not nuis and nuis.bic - ref.bic > 10.0
     if has_retune:
         final_items.append((ref.structure, {**ref.theta, **common}))
     lines = []

@@ -64,3 +64,97 @@ def test_what_the_simulation_cannot_express_is_noted_and_track_shapes_wait_for_t
     chosen = [c.key for c in _choose(cands, None, notes, {})]
     assert chosen == ["conicity"]
     assert len(notes) == 1 and notes[0].startswith("aerodynamic")
+
+
+# --- the re-tune a simulated candidate carries (refine._retuned_as, refine._file_variants) -----------------
+
+import numpy as np  # noqa: E402
+
+from carsway.diagnose import refine  # noqa: E402
+from carsway.diagnose.fit import FitResult, model_parameters  # noqa: E402
+from carsway.diagnose.twin import twin_baseline  # noqa: E402
+
+CHANNELS = ("carbody_front_y", "bogie_front_y")
+#: The re-tune of the ninth twin run's mechanism-10034 (its four most influential file parameters); the
+#: spectral candidates carried the first three of them.
+REF_RETUNE = ("primary.longitudinal_stiffness_npm", "contact.reference_amplitude_m", "carbody.yaw_inertia_kgm2",
+              "creep.reduction")
+
+
+def _fr(structure, theta, sd=None, chi2=300.0, n=336):
+    k = model_parameters(structure, twin_baseline("original"), CHANNELS)
+    return FitResult(structure=structure, theta=theta, sd=sd or {}, chi2=chi2, n_cells=n, n_params=k,
+                     bic=chi2 + k * np.log(n), cv=float("nan"), lsd_db=1.0, residuals=None, model=None,
+                     stable=np.array([True]), converged=True, message="", backend="spectral")
+
+
+def _ref_and_candidate():
+    base = twin_baseline("original")
+    ref_th = {f"retune.{d}": base.get(d) * 1.2 for d in REF_RETUNE}
+    ref = _fr(Structure(retune=REF_RETUNE), {"track.level": 1.1, **ref_th},
+              {f"retune.{d}": 0.1 * base.get(d) for d in REF_RETUNE})
+    # the spectral candidate: three of the four re-tuned values, a stale fourth that its structure ignores
+    cand_th = {"track.level": 1.3, "conicity.conicity": 0.0123, **{k: v for k, v in ref_th.items()},
+               f"retune.{REF_RETUNE[3]}": 99.0}
+    cand = _fr(Structure(mechanisms=(Conicity(),), retune=REF_RETUNE[:3]), cand_th, {"conicity.conicity": 0.001},
+               chi2=420.0)
+    return base, ref, cand
+
+
+def test_a_simulated_candidate_carries_the_whole_re_tune_of_its_reference():
+    base, ref, cand = _ref_and_candidate()
+    nested = refine._retuned_as(cand, ref, base, CHANNELS)
+    assert nested.structure.retune == REF_RETUNE and nested.structure.mechanisms == cand.structure.mechanisms
+    # every re-tuned value is the reference's (so at its neutral conicity the candidate is the reference)
+    for d in REF_RETUNE:
+        assert nested.theta[f"retune.{d}"] == ref.theta[f"retune.{d}"]
+        assert nested.sd[f"retune.{d}"] == ref.sd[f"retune.{d}"]
+    assert nested.theta["conicity.conicity"] == 0.0123 and nested.sd["conicity.conicity"] == 0.001
+    assert nested.theta["track.level"] == 1.3
+    # BIC's k counts the fourth re-tuned parameter too (fit.model_parameters), the chi2 stays
+    assert nested.n_params == cand.n_params + 1 and nested.chi2 == cand.chi2
+    assert np.isclose(nested.bic, nested.chi2 + nested.n_params * np.log(nested.n_cells))
+
+
+def test_without_a_reference_re_tune_the_candidate_sits_on_the_files_values():
+    base, ref, cand = _ref_and_candidate()
+    on_file = refine._retuned_as(cand, None, base, CHANNELS)
+    assert on_file.structure.retune == ()
+    assert not any(k.startswith("retune.") for k in on_file.theta) and not any(k.startswith("retune.") for k in on_file.sd)
+    assert on_file.n_params == cand.n_params - 3
+
+
+class _Sim:
+    """A stand-in for the design-bin SimulationPredictor: records the items of its one batch."""
+
+    def __init__(self):
+        self.items = []
+
+    def features_many(self, items, segment_s):
+        self.items += items
+        return [(th, None) for _, th in items]   # the "features" are the theta, read by the _chi2 stand-in
+
+
+def _variants(monkeypatch, chi_file):
+    base, ref, cand = _ref_and_candidate()
+    chosen = [refine._retuned_as(cand, ref, base, CHANNELS)]
+    monkeypatch.setattr(refine, "_chi2", lambda rec, fs, stab, th, config, mask: (chi_file, 336, None))
+    sim, notes = _Sim(), []
+    scan_th = {**chosen[0].theta, "conicity.conicity": 0.011}
+    cfg = type("C", (), {"sim_design_s": 60.0})()
+    out = refine._file_variants(sim, type("R", (), {"channels": CHANNELS})(), cfg, np.ones((3, 2, 4), bool), chosen, [(300.0, 0, scan_th)], base,
+                                notes)
+    return chosen, out, sim, notes, scan_th
+
+
+def test_the_files_values_replace_the_re_tune_where_they_fit_better_by_bic(monkeypatch):
+    # four re-tuned parameters fewer, each ln(24) = 3.18 in BIC (24 cells in the mask): the file's values win
+    # up to 300 + 12.7 in chi2
+    chosen, out, sim, notes, scan_th = _variants(monkeypatch, 285.0)
+    assert len(sim.items) == 1 and sim.items[0][0].retune == ()
+    assert sim.items[0][1]["conicity.conicity"] == 0.011     # at the scan's optimum
+    assert chosen[0].structure.retune == () and out[0][0] == 285.0
+    assert not any(k.startswith("retune.") for k in out[0][2])
+    assert len(notes) == 1 and "conicity" in notes[0]
+    chosen, out, sim, notes, scan_th = _variants(monkeypatch, 313.0)
+    assert chosen[0].structure.retune == REF_RETUNE and out == [(300.0, 0, scan_th)] and notes == []
