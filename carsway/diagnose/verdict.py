@@ -26,6 +26,11 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    the re-tune uses, :func:`carsway.diagnose.retune.mis_set`), is a mis-set
    parameter, not missing physics: the outcome is "nothing is missing, but
    ... is mis-set" (issue 5 §3: "a mis-set parameter is reported as such").
+   Only the parameters moved by more than one stated uncertainty are called
+   mis-set (the criterion of :func:`carsway.diagnose.retune.mis_set` and rule
+   13); where none is, the file fits within its stated uncertainties and the
+   headline says so, with nothing mis-set (stop 23: null-9008 and null-9013
+   of the seventh run were called mis-set for moves of 0.4 uncertainties).
 5. A named mechanism whose fit needs a parameter within ``EDGE_FRACTION`` of
    the end of its plausible range (the catalogue's bounds) is being stretched
    to imitate something else as often as it is the answer: it keeps its name
@@ -281,11 +286,15 @@ def _retune_checked(v: "Verdict", params) -> "Verdict":
     ch = file_changes(params, v.best)
     if not ch or any(c["n_uncertainties"] > RETUNE_UNCERTAINTIES for c in ch):
         return v
-    moved = [c for c in ch if c["n_uncertainties"] > 1.0] or ch
-    names = ", ".join(c["parameter"] for c in moved)
-    head = f"nothing is missing, but {names} {'is' if len(moved) == 1 else 'are'} mis-set in the vehicle file"
+    moved = [c for c in ch if c["n_uncertainties"] > 1.0]
     why = "; ".join(f"{c['parameter']} {c['file_value']:.4g} -> {c['fitted_value']:.4g} "
                     f"({c['n_uncertainties']:.1f} stated uncertainties)" for c in ch)
+    if moved:
+        names = ", ".join(c["parameter"] for c in moved)
+        head = f"nothing is missing, but {names} {'is' if len(moved) == 1 else 'are'} mis-set in the vehicle file"
+    else:
+        head = (f"nothing is missing: {v.best.key} fits by moving {', '.join(c['parameter'] for c in ch)} within "
+                f"the file's stated uncertainty ({why})")
     return replace(v, outcome="nothing_missing", headline=head, confidence="moderate", named=(), alternatives=(),
                    mis_set=tuple(v.mis_set) + tuple(moved),
                    reasons=v.reasons + (f"{v.best.key} only re-sets file parameters within "

@@ -424,3 +424,30 @@ def test_rule_13_leaves_names_alone_and_adds_to_a_withdrawal():
     # withdrawn as unexplained: rule 12's headline names the challenger already
     v12 = decide(base, None, [good], params=params, challenge={**beaten, "challenger_within_noise": False})
     assert v12.outcome == "unexplained" and v12.headline.count(ch["parameter"]) == 1
+
+
+def test_a_mechanism_that_moves_file_parameters_within_one_uncertainty_calls_nothing_mis_set():
+    """Rule 4 (verdict.py) with the mis-set criterion of retune.mis_set and rule 13 (more than one stated
+    uncertainty): the seventh twin run's null-9013 (nothing hidden; five parameters jittered within 0.6 u)
+    was re-run at stop 23 as 'nothing is missing, but yaw_damper.series_stiffness_npm is mis-set' for a
+    series stiffness of 7.077e7 N/m where the file says 6e7 +- 50 % (0.4 uncertainties)."""
+    from pathlib import Path
+
+    from carsway.diagnose.catalogue import DamperSeriesStiffness
+    from carsway.model.param_files import load_vehicle
+
+    params = load_vehicle(Path(__file__).resolve().parents[1] / "data" / "diagnose" / "baseline.toml")
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    ser = _fit((DamperSeriesStiffness(),), quiet.n_valid, 4, 1.0, quiet)
+    k0 = params.get("yaw_damper.series_stiffness_npm")
+    u = params.uncertainty("yaw_damper.series_stiffness_npm")
+    ser.theta = {"damper_series_stiffness.series_stiffness_npm": k0 * (1 + u) ** 0.4}
+    v = decide(base, None, [ser], params=params)
+    assert v.outcome == "nothing_missing" and v.named == () and v.mis_set == ()
+    assert "within the file's stated uncertainty" in v.headline and "mis-set" not in v.headline
+    assert "0.4 stated uncertainties" in v.headline
+    # beyond one uncertainty it is mis-set
+    ser.theta = {"damper_series_stiffness.series_stiffness_npm": k0 * (1 + u) ** 1.5}
+    v = decide(base, None, [ser], params=params)
+    assert [m["parameter"] for m in v.mis_set] == ["yaw_damper.series_stiffness_npm"] and "mis-set" in v.headline
