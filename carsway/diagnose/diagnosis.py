@@ -44,7 +44,7 @@ from carsway.diagnose.refine import simulate_and_refine
 from carsway.diagnose.simbackend import N_JOBS, NotSimulable, SimulationPredictor, simulation_available
 from carsway.diagnose.retune import Sensitivity, mis_set, sensitivity
 from carsway.diagnose.sensors import sensor_layout
-from carsway.diagnose.verdict import Verdict, decide, simulated_retune, spectral_gain, within_noise, withdrawn
+from carsway.diagnose.verdict import Verdict, decide, retune_fits, spectral_gain, within_noise, withdrawn
 from carsway.errors import CarswayError
 from carsway.model.param_files import load_vehicle
 from carsway.model.params import VehicleParams
@@ -587,8 +587,7 @@ def _improved_vehicle(params, final, verdict, notes, challenge=None):
     if final is None or verdict.outcome == "not_diagnosed":
         return None
     theta = dict(final.theta)
-    if (challenge and verdict.outcome == "nothing_missing" and challenge.get("challenger_within_noise")
-            and (withdrawn(verdict.reasons) or simulated_retune(verdict.reasons))):
+    if retune_fits(verdict, challenge):
         d, x = challenge["parameter"], challenge["x"]
         theta[f"retune.{d}"] = challenge["value"]
         notes.append(f"the improved file re-tunes {d} by {x:+g} stated uncertainties (the second-track "

@@ -48,7 +48,7 @@ from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
 from carsway.diagnose.trackfit import profile_track
 from carsway.diagnose.challenge import challenge, retune_check, screen_bins
-from carsway.diagnose.verdict import challenge_wanted, decide, reference, retune_wanted, spectral_gain
+from carsway.diagnose.verdict import challenge_wanted, decide, reference, retune_fits, retune_wanted, spectral_gain
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
 LOG_STEP = 0.4
@@ -382,6 +382,24 @@ def _file_variants(dsim, rec, config, dmask, chosen, scan_best, params, notes) -
     return out
 
 
+#: How the message of :func:`_retune_final`'s model starts (the report's summary reads it).
+RETUNE_FINAL = "re-tuned baseline with "
+
+
+def _retune_final(sim, rec, config, mask, params, ref, ch) -> FitResult:
+    """The model after a rule-12 or rule-13 verdict (:func:`carsway.diagnose.verdict.retune_fits`): the
+    reference with the check's parameter at its grid value, simulated on the finals' track in every speed
+    bin, so that the misfit after, the overlays and the improved vehicle file describe the one model
+    (until stop 23 they showed the reference, whose misfit the re-tune had been chosen to remove)."""
+    d = ch["parameter"]
+    st = Structure(mechanisms=ref.structure.mechanisms,
+                   retune=tuple(ref.structure.retune) + (() if d in ref.structure.retune else (d,)))
+    th = {**ref.theta, f"retune.{d}": ch["value"]}
+    st, th, chi2, n, rm, fs, stab = _final_rows(sim, rec, config, mask, [(st, th)])[0]
+    return _fit_result(st, th, dict(ref.sd), chi2, n, model_parameters(st, params, rec.channels), float("nan"),
+                       rm, fs, stab, mask, f"{RETUNE_FINAL}{d} {ch['x']:+g} stated uncertainties, simulated")
+
+
 def _check_note(ch: dict, retuned: bool, named: bool) -> str:
     """The second-track check in one line: a name against its reference and re-tunes, or the re-tunes alone."""
     def by(x, what):
@@ -586,6 +604,8 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         notes.append(f"the simulation reordered the candidates: the spectral model preferred {spectral_best}")
     v = replace(v, reasons=v.reasons + tuple(f"spectral: {r}" for r in verdict.reasons))
     final = v.best if v.best is not None else before
+    if retune_fits(v, decision.get("challenge")):
+        final = _retune_final(sim, rec, config, mask, params, reference(before, retuned), decision["challenge"])
     notes.append(f"time simulation: {sim.member_seconds + dsim.member_seconds + checked_s:.0f} s simulated "
                  f"({dsim.n_evals} scan/design variants in {len(design_bins)} speed bins, {sim.n_evals} models "
                  f"in {len(sim.bins)} speed bins)")

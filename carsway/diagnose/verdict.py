@@ -450,6 +450,14 @@ def _simulated_retune(v: "Verdict", ch, ref, params) -> "Verdict":
                    reasons=v.reasons + (why + f"; the grid point fits within noise; {where}",))
 
 
+def retune_fits(v: "Verdict", ch) -> bool:
+    """Rule 12 or 13 ended on "nothing is missing" for a simulated re-tune that fits within noise: the model
+    after is the reference with the check's ``parameter`` at its grid ``value`` (the improved vehicle file
+    and, in the simulation stage, the final model carry it)."""
+    return (bool(ch) and v.outcome == "nothing_missing" and bool(ch.get("challenger_within_noise"))
+            and (withdrawn(v.reasons) or simulated_retune(v.reasons)))
+
+
 #: How rule 12's reason starts: :func:`withdrawn` finds it in a verdict's reasons.
 WITHDRAWN = "withdrawn: "
 

@@ -279,11 +279,15 @@ def summary_lines(d: dict) -> list[str]:
     if mis.get("before_db") is not None:
         line = (f"misfit beyond estimation noise (log-spectral distance): before {fmt(mis['before_db'])} dB, after "
                 f"{fmt(mis.get('after_db'))} dB ({mis.get('backend')})")
+        from carsway.diagnose.refine import RETUNE_FINAL
         from carsway.diagnose.verdict import simulated_retune, withdrawn
 
         why = (d.get("verdict") or {}).get("reasons", [])
-        if d.get("outcome") == "nothing_missing" and (withdrawn(why) or simulated_retune(why)):
-            # rules 12, 13: the re-tune that fits is a grid point of the second-track check, not the model shown
+        if str((d.get("final") or {}).get("message", "")).startswith(RETUNE_FINAL):
+            # rules 12, 13: the model after is the re-tune in the headline (refine._retune_final)
+            line += "; after: the re-tune in the headline"
+        elif d.get("outcome") == "nothing_missing" and (withdrawn(why) or simulated_retune(why)):
+            # a diagnosis re-decided from stored fits (twin_suite --rescore): the re-tune was not simulated
             line += "; the file's values - the re-tune in the headline fits within noise on a second track"
         elif d.get("outcome") == "nothing_missing" and (mis.get("after_db") or 0.0) > 0.0 and mis.get("model_form_floor_db"):
             # the verdict's noise test allows the model-form tolerance, the misfit measure does not

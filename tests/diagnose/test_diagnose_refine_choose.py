@@ -158,3 +158,38 @@ def test_the_files_values_replace_the_re_tune_where_they_fit_better_by_bic(monke
     assert len(notes) == 1 and "conicity" in notes[0]
     chosen, out, sim, notes, scan_th = _variants(monkeypatch, 313.0)
     assert chosen[0].structure.retune == REF_RETUNE and out == [(300.0, 0, scan_th)] and notes == []
+
+
+def test_after_a_re_tune_verdict_the_final_model_is_that_re_tune(monkeypatch):
+    """Rules 12/13 (verdict.retune_fits): the model after, whose misfit the summary prints, is the reference
+    with the check's parameter at its grid value, simulated (refine._retune_final), not the reference."""
+    from carsway.diagnose.verdict import Verdict, retune_fits
+
+    base, ref, _ = _ref_and_candidate()
+    d = "secondary.lateral_stiffness_npm"
+    ch = {"parameter": d, "x": 1.0, "value": 1.3 * base.get(d), "challenger_within_noise": True}
+    seen = []
+
+    class _Map:
+        valid = np.ones((1, 1, 1), bool)
+        r_db = np.zeros((1, 1, 1))
+
+        def misfit_db(self, mask):
+            return 0.0
+
+    def rows(sim, rec, config, mask, items):
+        seen.extend(items)
+        return [(st, th, 330.0, 336, _Map(), None, np.array([True])) for st, th in items]
+
+    monkeypatch.setattr(refine, "_final_rows", rows)
+    fr = refine._retune_final(None, type("R", (), {"channels": CHANNELS})(), None, np.ones((1, 1, 1), bool), base,
+                              ref, ch)
+    assert len(seen) == 1 and fr.structure.retune == REF_RETUNE + (d,)
+    assert fr.theta[f"retune.{d}"] == ch["value"] and fr.theta[f"retune.{REF_RETUNE[0]}"] == ref.theta[f"retune.{REF_RETUNE[0]}"]
+    assert fr.message.startswith(refine.RETUNE_FINAL) and fr.n_params == ref.n_params + 1 and fr.misfit_db == 0.0
+    r13 = Verdict("nothing_missing", "nothing is missing: re-tuning ...", "moderate", (), (), None,
+                  ("re-tuned by simulation: on a second track ...",))
+    assert retune_fits(r13, ch)
+    assert not retune_fits(r13, {**ch, "challenger_within_noise": False})
+    assert not retune_fits(Verdict("nothing_missing", "nothing is missing: the baseline fits", "high", (), (), None,
+                                   ("baseline within noise",)), ch)

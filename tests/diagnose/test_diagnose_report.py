@@ -73,3 +73,9 @@ def test_summary_says_why_within_noise_can_have_a_misfit():
     withdrawn = {**d, "verdict": {"reasons": ["best single candidate conicity: ...", "withdrawn: conicity was named"]}}
     line = next(s for s in summary_lines(withdrawn) if s.startswith("misfit"))
     assert "tolerance" not in line and line.endswith("fits within noise on a second track")
+    # since stop 23 the simulation stage simulates that re-tune as the model after (refine._retune_final)
+    from carsway.diagnose.refine import RETUNE_FINAL
+
+    after = {**withdrawn, "final": {"message": f"{RETUNE_FINAL}creep.reduction +1 stated uncertainties, simulated"}}
+    line = next(s for s in summary_lines(after) if s.startswith("misfit"))
+    assert line.endswith("after: the re-tune in the headline") and "second track" not in line
