@@ -333,52 +333,62 @@ def _choose(cands, config, notes, sig, cap: int | None = None) -> list:
     return chosen + [c for c in pool if _sensor_side(c)]
 
 
-def _retuned_as(c: FitResult, ref: FitResult | None, params, channels) -> FitResult:
-    """Candidate ``c`` with the re-tune of ``ref`` (its re-tuned values and their sd), or with the file's
-    values where ``ref`` is None: the structure the simulation fits.
-
-    The spectral candidates keep the first ``diagnosis.CANDIDATE_RETUNE`` of the reference's re-tuned
-    parameters (at the reference's values; their fits move the mechanism only).  That nests neither the
-    re-tuned baseline nor the file, and in the ninth twin run it hid a mechanism: mechanism-10034
-    (conicity 0.0114) kept three of four re-tuned values, not the creep reduction to 0.57 that stood in for
-    the low conicity, and simulated 93 in BIC worse than the re-tuned baseline; the same conicity with the
-    reference's four re-tuned values was 164 better, with the file's values 116 better (one track
-    realisation, /tmp/exp34.py of stop 23), and the diagnosis said "nothing is missing".  A candidate
-    nested in the reference it is compared with (rule 2) fits at least as well at its mechanism's neutral
-    value, up to the simulation's scatter.  ``chi2`` and ``bic`` stay the spectral fit's, recounted.
-    """
-    st = Structure(mechanisms=c.structure.mechanisms, retune=tuple(ref.structure.retune) if ref is not None else ())
+def _retuned_as(c: FitResult, ref: FitResult, params, channels) -> FitResult:
+    """Candidate ``c`` with the whole re-tune of ``ref`` (its re-tuned values and their sd).  ``chi2`` and
+    ``bic`` stay the spectral fit's, recounted."""
+    st = Structure(mechanisms=c.structure.mechanisms, retune=tuple(ref.structure.retune))
     th = {k: v for k, v in c.theta.items() if not k.startswith("retune.")}
     sd = {k: v for k, v in c.sd.items() if not k.startswith("retune.")}
-    if ref is not None:
-        th.update({k: v for k, v in ref.theta.items() if k.startswith("retune.")})
-        sd.update({k: v for k, v in ref.sd.items() if k.startswith("retune.")})
+    th.update({k: v for k, v in ref.theta.items() if k.startswith("retune.")})
+    sd.update({k: v for k, v in ref.sd.items() if k.startswith("retune.")})
     k = model_parameters(st, params, channels)
     return replace(c, structure=st, theta=th, sd=sd, n_params=k, bic=c.chi2 + k * np.log(max(c.n_cells, 2)))
 
 
-def _file_variants(dsim, rec, config, dmask, chosen, scan_best, params, notes) -> list:
-    """Each scanned candidate at its scan optimum with the file's values in place of the reference's
-    re-tune, in one batch of the scan's length: where that is lower in BIC (``k`` smaller by the re-tuned
-    parameters) the candidate goes on without the re-tune (``chosen`` is changed in place).  The hidden
-    mechanism of a twin case sits on the file's values, and a re-tune fitted without it can stand in for
-    part of it and be wrong with it.  Returns ``scan_best`` for the candidates that changed."""
+def _retune_variants(dsim, rec, config, dmask, chosen, scan_best, params, ref, notes) -> list:
+    """Which re-tune each scanned candidate goes on with: as the spectral stage fitted it, or with the
+    whole re-tune of ``ref`` (the re-tuned baseline it is compared with; None where the baseline is the
+    reference, and then nothing changes) - whichever is lower in BIC at its scan optimum, simulated in one
+    batch of the scan's length (``chosen`` is changed in place; returns ``scan_best`` to match).
+
+    The spectral candidates keep the first ``diagnosis.CANDIDATE_RETUNE`` (three) of the reference's four
+    re-tuned values (their fits move the mechanism only), which nests neither the re-tuned baseline nor
+    the file.  In the ninth twin run that hid a mechanism: mechanism-10034 (conicity 0.0114) lost the
+    creep reduction to 0.57 that stood in for the low conicity, simulated 93 in BIC worse than the
+    re-tuned baseline, and rule 13 said "nothing is missing", moderate; with the reference's four values
+    the same conicity was 164 better than it, on the file's values 116 better (one track realisation).
+    Not on the file's values as a third variant (tried, stop 23): the README's unloading twin, whose
+    reference is the baseline, took them (three parameters fewer, 15 lower in the scan's BIC), fitted the
+    unloading at 3.0 mm/s (truth 4.0) and failed the held-out test of rule 2 that its spectral variant
+    passes - unexplained.
+    """
     n = max(int(dmask.sum()), 2)
-    alt = [(j, _retuned_as(chosen[j], None, params, rec.channels), th) for _, j, th in scan_best]
-    items = [(a.structure, {k: v for k, v in th.items() if not k.startswith("retune.")}) for _, a, th in alt]
-    feats = dsim.features_many(items, segment_s=SCAN_FRACTION * config.sim_design_s)
+    alts = []
+    for i, (chi, j, th) in enumerate(scan_best if ref is not None else ()):
+        a = _retuned_as(chosen[j], ref, params, rec.channels)
+        if a.structure.retune != chosen[j].structure.retune:
+            mech = {k: v for k, v in th.items() if not k.startswith("retune.")}
+            alts.append((i, a, {**mech, **{k: v for k, v in a.theta.items() if k.startswith("retune.")}}))
+    if not alts:
+        return scan_best
+    feats = dsim.features_many([(a.structure, th) for _, a, th in alts], segment_s=SCAN_FRACTION * config.sim_design_s)
+    best = {i: (chi + chosen[j].n_params * np.log(n), None) for i, (chi, j, _) in enumerate(scan_best)}
+    for (i, a, th), (fs, stab) in zip(alts, feats):
+        chi = _chi2(rec, fs, stab, th, config, dmask)[0]
+        if chi + a.n_params * np.log(n) < best[i][0]:
+            best[i] = (chi + a.n_params * np.log(n), (float(chi), a, th))
     out, moved = [], []
-    for (chi, j, th), (_, a, _), it, (fs, stab) in zip(scan_best, alt, items, feats):
-        chi_f = _chi2(rec, fs, stab, it[1], config, dmask)[0]
-        if chi_f + a.n_params * np.log(n) < chi + chosen[j].n_params * np.log(n):
-            chosen[j] = a
-            out.append((float(chi_f), j, it[1]))
-            moved.append(a.key)
-        else:
+    for i, (chi, j, th) in enumerate(scan_best):
+        if best[i][1] is None:
             out.append((chi, j, th))
+            continue
+        chi_a, a, th_a = best[i][1]
+        chosen[j] = a
+        out.append((chi_a, j, th_a))
+        moved.append(a.key)
     if moved:
-        notes.append(f"fitted by simulation on the file's values, not the re-tuned ones (lower BIC in the scan): "
-                     f"{', '.join(moved)}")
+        notes.append("fitted by simulation with the re-tuned baseline's whole re-tune, not the spectral fit's "
+                     f"part of it (lower BIC in the scan): {', '.join(moved)}")
     return out
 
 
@@ -449,8 +459,7 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
     common = {k: ref.theta[k] for k in track_keys if k in ref.theta}
     # the re-tuned baseline is simulated only if re-tuning helped the spectral model clearly
     has_retune = ref is not nuis and nuis.bic - ref.bic > 10.0
-    chosen = [_retuned_as(c, ref if has_retune else None, params, rec.channels)
-              for c in _choose(cands, config, notes, sig)]
+    chosen = _choose(cands, config, notes, sig)
     ok_bins = np.flatnonzero(mask.any(axis=(1, 2)))
     design_bins = screen_bins(nuis, mask)
     dsim = SimulationPredictor(params, layout, rec, config, bins=design_bins)
@@ -471,8 +480,8 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
         chi = [_chi2(rec, feats[i][0], feats[i][1], items[i][1], config, dmask)[0] for i in idx]
         b = idx[int(np.argmin(chi))]
         scan_best.append((float(np.min(chi)), j, items[b][1]))
-    if has_retune:
-        scan_best = _file_variants(dsim, rec, config, dmask, chosen, scan_best, params, notes)
+    scan_best = _retune_variants(dsim, rec, config, dmask, chosen, scan_best, params, ref if has_retune else None,
+                                 notes)
     scan_best.sort(key=lambda t: t[0] + chosen[t[1]].n_params * np.log(max(int(dmask.sum()), 2)))
     # --- 2: local design around the best structures' scan optima ---------------------------------------------
     top = scan_best[:config.max_candidates]

@@ -116,14 +116,6 @@ def test_a_simulated_candidate_carries_the_whole_re_tune_of_its_reference():
     assert np.isclose(nested.bic, nested.chi2 + nested.n_params * np.log(nested.n_cells))
 
 
-def test_without_a_reference_re_tune_the_candidate_sits_on_the_files_values():
-    base, ref, cand = _ref_and_candidate()
-    on_file = refine._retuned_as(cand, None, base, CHANNELS)
-    assert on_file.structure.retune == ()
-    assert not any(k.startswith("retune.") for k in on_file.theta) and not any(k.startswith("retune.") for k in on_file.sd)
-    assert on_file.n_params == cand.n_params - 3
-
-
 class _Sim:
     """A stand-in for the design-bin SimulationPredictor: records the items of its one batch."""
 
@@ -135,29 +127,38 @@ class _Sim:
         return [(th, None) for _, th in items]   # the "features" are the theta, read by the _chi2 stand-in
 
 
-def _variants(monkeypatch, chi_file):
+def _variants(monkeypatch, chi_ref, with_ref=True):
+    """The spectral candidate scanned to chi2 300 at conicity 0.011; with the reference's whole re-tune it
+    gets ``chi_ref``."""
     base, ref, cand = _ref_and_candidate()
-    chosen = [refine._retuned_as(cand, ref, base, CHANNELS)]
-    monkeypatch.setattr(refine, "_chi2", lambda rec, fs, stab, th, config, mask: (chi_file, 336, None))
+    chosen = [cand]
+    monkeypatch.setattr(refine, "_chi2", lambda rec, fs, stab, th, config, mask: (chi_ref, 336, None))
     sim, notes = _Sim(), []
-    scan_th = {**chosen[0].theta, "conicity.conicity": 0.011}
+    scan_th = {**cand.theta, "conicity.conicity": 0.011}
     cfg = type("C", (), {"sim_design_s": 60.0})()
-    out = refine._file_variants(sim, type("R", (), {"channels": CHANNELS})(), cfg, np.ones((3, 2, 4), bool), chosen, [(300.0, 0, scan_th)], base,
-                                notes)
-    return chosen, out, sim, notes, scan_th
+    out = refine._retune_variants(sim, type("R", (), {"channels": CHANNELS})(), cfg, np.ones((3, 2, 4), bool), chosen,
+                                  [(300.0, 0, scan_th)], base, ref if with_ref else None, notes)
+    return chosen, out, sim, notes, scan_th, ref
 
 
-def test_the_files_values_replace_the_re_tune_where_they_fit_better_by_bic(monkeypatch):
-    # four re-tuned parameters fewer, each ln(24) = 3.18 in BIC (24 cells in the mask): the file's values win
-    # up to 300 + 12.7 in chi2
-    chosen, out, sim, notes, scan_th = _variants(monkeypatch, 285.0)
-    assert len(sim.items) == 1 and sim.items[0][0].retune == ()
-    assert sim.items[0][1]["conicity.conicity"] == 0.011     # at the scan's optimum
-    assert chosen[0].structure.retune == () and out[0][0] == 285.0
-    assert not any(k.startswith("retune.") for k in out[0][2])
+def test_a_scanned_candidate_takes_the_whole_re_tune_where_it_is_lower_in_bic(monkeypatch):
+    # 24 cells in the mask: the fourth re-tuned value costs ln(24) = 3.18
+    chosen, out, sim, notes, scan_th, ref = _variants(monkeypatch, 296.0)
+    assert [it[0].retune for it in sim.items] == [REF_RETUNE]            # one batch
+    assert sim.items[0][1]["conicity.conicity"] == 0.011                 # at the scan's optimum
+    assert chosen[0].structure.retune == REF_RETUNE and out[0][0] == 296.0
+    assert out[0][2][f"retune.{REF_RETUNE[3]}"] == ref.theta[f"retune.{REF_RETUNE[3]}"]   # not the stale 99
     assert len(notes) == 1 and "conicity" in notes[0]
-    chosen, out, sim, notes, scan_th = _variants(monkeypatch, 313.0)
-    assert chosen[0].structure.retune == REF_RETUNE and out == [(300.0, 0, scan_th)] and notes == []
+    # not lower: the spectral fit's variant stays, as scanned
+    chosen, out, sim, notes, scan_th, ref = _variants(monkeypatch, 297.0)
+    assert chosen[0].structure.retune == REF_RETUNE[:3] and out == [(300.0, 0, scan_th)] and notes == []
+
+
+def test_without_a_re_tuned_reference_the_candidates_stay_as_the_spectral_stage_fitted_them(monkeypatch):
+    # the README's unloading twin: its reference is the baseline, and its unloading fits best with the
+    # spectral re-tune's values (on the file's values it failed the held-out test, stop 23)
+    chosen, out, sim, notes, scan_th, ref = _variants(monkeypatch, 100.0, with_ref=False)
+    assert sim.items == [] and chosen[0].structure.retune == REF_RETUNE[:3] and out == [(300.0, 0, scan_th)]
 
 
 def test_after_a_re_tune_verdict_the_final_model_is_that_re_tune(monkeypatch):
