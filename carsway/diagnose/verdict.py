@@ -29,8 +29,9 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    Only the parameters moved by more than one stated uncertainty are called
    mis-set (the criterion of :func:`carsway.diagnose.retune.mis_set` and rule
    13); where none is, the file fits within its stated uncertainties and the
-   headline says so, with nothing mis-set (stop 23: null-9008 and null-9013
-   of the seventh run were called mis-set for moves of 0.4 uncertainties).
+   headline says so, with nothing mis-set (stop 23: the seventh twin run's
+   null-9008, and null-9013 re-run then, were called mis-set for moves of
+   0.4 uncertainties).
 5. A named mechanism whose fit needs a parameter within ``EDGE_FRACTION`` of
    the end of its plausible range (the catalogue's bounds) is being stretched
    to imitate something else as often as it is the answer: it keeps its name
