@@ -52,6 +52,12 @@ STEPS = (-2.0, -1.0, 1.0, 2.0)
 MAX_CHALLENGE = 8
 
 
+def with_retune(ref, d: str) -> Structure:
+    """``ref``'s structure with file parameter ``d`` re-tuned too."""
+    return Structure(mechanisms=ref.structure.mechanisms,
+                     retune=tuple(ref.structure.retune) + (() if d in ref.structure.retune else (d,)))
+
+
 def challengers(params, ref, names) -> list[tuple]:
     """``(parameter, x, structure, theta)``: the reference with one parameter moved by ``x`` uncertainties."""
     out = []
@@ -60,8 +66,7 @@ def challengers(params, ref, names) -> list[tuple]:
         if spec is None:
             continue
         u, v0 = params.uncertainty(d), params.get(d)
-        st = Structure(mechanisms=ref.structure.mechanisms,
-                       retune=tuple(ref.structure.retune) + (() if d in ref.structure.retune else (d,)))
+        st = with_retune(ref, d)
         for x in STEPS:
             th = dict(ref.theta)
             th[f"retune.{d}"] = spec.clip(float(v0 * (1.0 + u) ** x))

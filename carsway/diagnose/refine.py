@@ -47,7 +47,7 @@ from carsway.diagnose.predict import Structure, noise_vector, parameter_specs, s
 from carsway.diagnose.residuals import amplitude_contrast, residual_map
 from carsway.diagnose.simbackend import SimulationPredictor, simulation_available
 from carsway.diagnose.trackfit import profile_track
-from carsway.diagnose.challenge import challenge, retune_check, screen_bins
+from carsway.diagnose.challenge import challenge, retune_check, screen_bins, with_retune
 from carsway.diagnose.verdict import challenge_wanted, decide, reference, retune_fits, retune_wanted, spectral_gain
 
 #: Design step in internal units (log for positive parameters: a factor exp(0.4) = 1.5).
@@ -402,8 +402,7 @@ def _retune_final(sim, rec, config, mask, params, ref, ch) -> FitResult:
     bin, so that the misfit after, the overlays and the improved vehicle file describe the one model
     (until stop 23 they showed the reference, whose misfit the re-tune had been chosen to remove)."""
     d = ch["parameter"]
-    st = Structure(mechanisms=ref.structure.mechanisms,
-                   retune=tuple(ref.structure.retune) + (() if d in ref.structure.retune else (d,)))
+    st = with_retune(ref, d)
     th = {**ref.theta, f"retune.{d}": ch["value"]}
     st, th, chi2, n, rm, fs, stab = _final_rows(sim, rec, config, mask, [(st, th)])[0]
     return _fit_result(st, th, dict(ref.sd), chi2, n, model_parameters(st, params, rec.channels), float("nan"),
