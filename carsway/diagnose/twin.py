@@ -365,9 +365,9 @@ def score(truth: TwinTruth, diag) -> dict:
         row["right"] = diag.outcome != "mechanism"
         row["wrong_name"] = confident
     row["mis_set"] = ";".join(m["parameter"] for m in diag.verdict.mis_set) or "-"
-    if truth.kind == "parameter":
-        d = next(iter(truth.values))
-        row["mis_set_found"] = any(m["parameter"] == d for m in diag.verdict.mis_set)
+    changed = changed_parameters(truth.kind, truth.values)
+    if changed:
+        row["mis_set_found"] = any(m["parameter"] in changed for m in diag.verdict.mis_set)
     errs = []
     for k in truth_keys:
         main = MAIN_PARAMETER.get(k)
@@ -382,18 +382,48 @@ def score(truth: TwinTruth, diag) -> dict:
     return row
 
 
-def _wrong_mis_set(g: pd.DataFrame):
-    """Cases of ``g`` that call a parameter mis-set that is not the one the truth mis-set."""
+def changed_parameters(kind: str, values) -> set:
+    """The file parameters a truth moved beyond their stated uncertainty: the parameter-only case's one and
+    the outside case's (``values``: the truth's values, or their ``str`` as a suite CSV holds them).
+    Nothing else moves one that far (``_jitter``: at most 0.8 uncertainties), so any other parameter
+    called mis-set is a wrong one."""
+    import ast
+
+    if kind not in ("parameter", "outside"):
+        return set()
+    if isinstance(values, str):
+        try:
+            values = ast.literal_eval(values)
+        except (ValueError, SyntaxError):
+            return set()
+    if not isinstance(values, dict):
+        return set()
+    return {k for k in values if k != "outside" and "." in k}
+
+
+def _wrong_mis_set(g: pd.DataFrame, kind: str):
+    """Cases of ``g`` that call a parameter mis-set that the truth did not move: on a null, mechanism or pair
+    case any; on a parameter-only or outside case one whose moved parameter is not among them."""
     if "mis_set" not in g or g["mis_set"].isna().all():
         return "-"
     named = g["mis_set"].fillna("-").astype(str) != "-"
-    return int((named & ~_mis_set_found(g)).sum())
+    if kind in ("parameter", "outside"):
+        found = _mis_set_found(g, kind)
+        return "-" if found is None else int((named & ~found).sum())
+    return int(named.sum())
 
 
-def _mis_set_found(g: pd.DataFrame) -> pd.Series:
-    """``mis_set_found`` as booleans, whether from rows (bool, None) or read back from a CSV ("True")."""
-    if "mis_set_found" not in g:
-        return pd.Series(False, index=g.index)
+def _mis_set_found(g: pd.DataFrame, kind: str):
+    """Whether each case's moved parameter is among its mis-set ones, as booleans (``mis_set_found`` from
+    rows, or read back from a CSV as "True"; for outside cases of runs before the column was kept for them,
+    made from ``truth_values`` and ``mis_set``); None where that cannot be told."""
+    if (kind == "outside" and "truth_values" in g and "mis_set" in g and g["mis_set"].notna().any()
+            and g["truth_values"].map(lambda v: isinstance(v, (str, dict))).all()):
+        moved = [changed_parameters(kind, v) for v in g["truth_values"]]
+        listed = [set(str(m).split(";")) for m in g["mis_set"].fillna("-")]
+        return pd.Series([bool(a & b) for a, b in zip(moved, listed)], index=g.index)
+    if "mis_set_found" not in g or (kind == "outside" and g["mis_set_found"].isna().all()):
+        return pd.Series(False, index=g.index) if kind == "parameter" else None
     return g["mis_set_found"].astype(str) == "True"
 
 
@@ -402,9 +432,11 @@ def score_table(rows) -> pd.DataFrame:
 
     "right" is: the true mechanism(s) named (mechanism, pair), and no mechanism named (null, parameter,
     outside); for a null case "nothing missing" is the fully right answer and "unexplained" a false
-    discovery without a false name.  "mis-set named" counts the parameter-only cases whose mis-set
-    parameter is among the diagnosis' mis-set parameters; "wrong mis-set" the null and parameter-only
-    cases that call some other parameter mis-set ("-" for rows scored before the ``mis_set`` column).
+    discovery without a false name.  "mis-set named" counts the parameter-only and outside cases whose
+    moved file parameter (:func:`changed_parameters`) is among the diagnosis' mis-set parameters; "wrong
+    mis-set" the cases of any kind that call a parameter mis-set which the truth did not move (on a
+    parameter-only or outside case: without the moved one; "-" for rows scored before the ``mis_set``
+    column).  A mis-set call is a statement about the cause, so a wrong one is as wrong as a wrong name.
     "right where visible" counts, of the mechanism and pair cases whose baseline misfits the recording
     beyond the noise at all (misfit before > 0 dB), those named right: where the baseline fits within
     noise the hidden mechanism left no trace a diagnosis could follow, and "nothing missing" is what the
@@ -419,9 +451,14 @@ def score_table(rows) -> pd.DataFrame:
                     "nothing missing": int((g["outcome"] == "nothing_missing").sum()),
                     "unexplained": int((g["outcome"] == "unexplained").sum()),
                     "confident wrong name": int(g["wrong_name"].sum()),
-                    "mis-set named": f"{int(_mis_set_found(g).sum())}/{len(g)}" if kind == "parameter" else "-",
-                    "wrong mis-set": _wrong_mis_set(g) if kind in ("null", "parameter") else "-",
+                    "mis-set named": _mis_set_named(g, kind),
+                    "wrong mis-set": _wrong_mis_set(g, kind),
                     "median parameter error": float(np.nanmedian(g["parameter_error"])) if g["parameter_error"].notna().any() else float("nan"),
                     "median misfit after/before": float(np.nanmedian(g["misfit_ratio"])),
                     "mean time [s]": float(np.nanmean(g["time_s"]))})
     return pd.DataFrame(out)
+
+
+def _mis_set_named(g: pd.DataFrame, kind: str) -> str:
+    found = _mis_set_found(g, kind) if kind in ("parameter", "outside") else None
+    return "-" if found is None else f"{int(found.sum())}/{len(g)}"

@@ -28,9 +28,36 @@ def test_the_table_counts_each_kind():
     assert tab.loc["parameter", "mis-set named"] == "1/3" and tab.loc["null", "mis-set named"] == "-"
     # another parameter called mis-set: the parameter case's creep.reduction; none on the nulls
     assert tab.loc["parameter", "wrong mis-set"] == 1 and tab.loc["null", "wrong mis-set"] == 0
-    assert tab.loc["mechanism", "wrong mis-set"] == "-"
+    assert tab.loc["mechanism", "wrong mis-set"] == 0 and tab.loc["mechanism", "mis-set named"] == "-"
     old = score_table([{k: v for k, v in r.items() if k != "mis_set"} for r in rows]).set_index("kind")
     assert old.loc["parameter", "wrong mis-set"] == "-"   # rows scored before the column
+
+
+def test_a_mis_set_call_where_the_truth_moved_no_parameter_is_wrong():
+    """On a mechanism or pair case the truth moves no file parameter beyond 0.8 stated uncertainties
+    (twin._jitter), so calling one mis-set is wrong (the seventh run's mechanism-9064, yaw-damper
+    unloading: "nothing is missing, but creep.reduction, creep.friction_coefficient are mis-set");
+    on an outside case only the parameter it moved is right (its truth_values, as a suite CSV holds them)."""
+    damper = str({"outside": "failed lateral damper", "lateral_damper.c1_nspm": 9000.0})
+    rows = [row("mechanism", "nothing_missing", False, named="creep.reduction;creep.friction_coefficient"),
+            row("mechanism", "mechanism", True),
+            row("pair", "unexplained", False, named="geometry.yaw_damper_half_span_m"),
+            row("outside", "nothing_missing", True, named="lateral_damper.c1_nspm") | {"truth_values": damper},
+            row("outside", "unexplained", True, named="carbody.yaw_inertia_kgm2") | {"truth_values": damper},
+            row("outside", "unexplained", True) | {"truth_values": damper}]
+    tab = score_table(rows).set_index("kind")
+    assert tab.loc["mechanism", "wrong mis-set"] == 1 and tab.loc["pair", "wrong mis-set"] == 1
+    assert tab.loc["outside", "mis-set named"] == "1/3" and tab.loc["outside", "wrong mis-set"] == 1
+
+
+def test_changed_parameters_reads_the_truth_as_run_and_as_stored():
+    from carsway.diagnose.twin import changed_parameters
+
+    assert changed_parameters("parameter", {"secondary.lateral_stiffness_npm": 3.0e5}) == {"secondary.lateral_stiffness_npm"}
+    assert changed_parameters("outside", "{'outside': 'broken anti-roll bar', "
+                                         "'secondary.anti_roll_stiffness_nmprad': 1.0}") == {"secondary.anti_roll_stiffness_nmprad"}
+    assert changed_parameters("mechanism", {"conicity.conicity": 0.01}) == set()
+    assert changed_parameters("outside", "not a dict") == set()
 
 
 def test_a_parameter_only_truth_stays_in_the_plausible_range():
