@@ -243,6 +243,8 @@ class Diagnosis:
             "checks": {"spectral_gain": (self.decision or {}).get("spectral_gain"),
                        "challenge": (self.decision or {}).get("challenge")},
             "mis_set": list(self.verdict.mis_set),
+            # moved beyond the stated uncertainty by a re-tune that did not remove the residual (verdict rule 15)
+            "moved": list(getattr(self.verdict, "moved", ())),
             "speed_bins": [] if rec is None else [b.to_dict() for b in rec.bins],
             "channels": [] if rec is None else list(rec.channels),
             "sensors": [s.to_dict() for s in self.sensors],

@@ -590,9 +590,11 @@ def simulate_and_refine(params, layout, rec, config, mask, nuis, ref, verdict, c
                                      "pair of the two best, simulated"))
     # rule 10: the spectral stage's evidence that a mechanism is needed (re-tune and candidates fitted alike)
     gain = spectral_gain(nuis, ref if ref is not nuis else None, cands)
+    # the spectral verdict's mis-set parameters, and its re-tune's moves that rule 15 did not call so there
+    mis = tuple(verdict.mis_set) + tuple(getattr(verdict, "moved", ()))
     decision = {"baseline": before, "retuned": retuned, "candidates": tuple(sim_cands), "pairs": tuple(sim_pairs),
-                "mis_set": tuple(verdict.mis_set), "titles": dict(titles), "signature": sig, "spectral_gain": gain}
-    v = decide(before, retuned, sim_cands, sim_pairs, verdict.mis_set, titles, params=params, signature=sig,
+                "mis_set": mis, "titles": dict(titles), "signature": sig, "spectral_gain": gain}
+    v = decide(before, retuned, sim_cands, sim_pairs, mis, titles, params=params, signature=sig,
                spectral_gain=gain)
     checked_s = 0.0
     if challenge_wanted(v) or retune_wanted(v):

@@ -401,12 +401,15 @@ def changed_parameters(kind: str, values) -> set:
     return {k for k in values if k != "outside" and "." in k}
 
 
-def _wrong_mis_set(g: pd.DataFrame, kind: str):
+def _wrong_mis_set(g: pd.DataFrame, kind: str, confident: bool = False):
     """Cases of ``g`` that call a parameter mis-set that the truth did not move: on a null, mechanism or pair
-    case any; on a parameter-only or outside case one whose moved parameter is not among them."""
+    case any; on a parameter-only or outside case one whose moved parameter is not among them
+    (``confident``: only those with high or moderate confidence)."""
     if "mis_set" not in g or g["mis_set"].isna().all():
         return "-"
     named = g["mis_set"].fillna("-").astype(str) != "-"
+    if confident:
+        named &= g["confidence"].isin(("high", "moderate")) if "confidence" in g else False
     if kind in ("parameter", "outside"):
         found = _mis_set_found(g, kind)
         return "-" if found is None else int((named & ~found).sum())
@@ -436,7 +439,8 @@ def score_table(rows) -> pd.DataFrame:
     moved file parameter (:func:`changed_parameters`) is among the diagnosis' mis-set parameters; "wrong
     mis-set" the cases of any kind that call a parameter mis-set which the truth did not move (on a
     parameter-only or outside case: without the moved one; "-" for rows scored before the ``mis_set``
-    column).  A mis-set call is a statement about the cause, so a wrong one is as wrong as a wrong name.
+    column), and "confident wrong mis-set" those of them with high or moderate confidence.  A mis-set
+    call is a statement about the cause, so a wrong one is as wrong as a wrong name.
     "right where visible" counts, of the mechanism and pair cases whose baseline misfits the recording
     beyond the noise at all (misfit before > 0 dB), those named right: where the baseline fits within
     noise the hidden mechanism left no trace a diagnosis could follow, and "nothing missing" is what the
@@ -453,6 +457,7 @@ def score_table(rows) -> pd.DataFrame:
                     "confident wrong name": int(g["wrong_name"].sum()),
                     "mis-set named": _mis_set_named(g, kind),
                     "wrong mis-set": _wrong_mis_set(g, kind),
+                    "confident wrong mis-set": _wrong_mis_set(g, kind, confident=True),
                     "median parameter error": float(np.nanmedian(g["parameter_error"])) if g["parameter_error"].notna().any() else float("nan"),
                     "median misfit after/before": float(np.nanmedian(g["misfit_ratio"])),
                     "mean time [s]": float(np.nanmean(g["time_s"]))})

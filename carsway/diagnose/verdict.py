@@ -7,7 +7,8 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    chi^2 test does not reject at 1 %), or if re-tuning the file's own
    parameters within their uncertainty does; a parameter the re-tune had to
    move by more than its stated uncertainty is reported as mis-set (only
-   then: with the file's values within noise nothing is mis-set).
+   then: with the file's values within noise nothing is mis-set), with low
+   confidence (rule 14).
 2. **A named mechanism** only if all hold for the best candidate (lowest BIC):
    it improves on the re-tuned baseline by ``DELTA_BIC_NAME`` or more, its
    held-out chi^2 per cell is lower than the re-tuned baseline's (where both
@@ -31,7 +32,8 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
    13); where none is, the file fits within its stated uncertainties and the
    headline says so, with nothing mis-set (stop 23: the seventh twin run's
    null-9008, and null-9013 re-run then, were called mis-set for moves of
-   0.4 uncertainties).
+   0.4 uncertainties).  Confidence: low with a mis-set parameter (rule 14),
+   else the name's, at most moderate.
 5. A named mechanism whose fit needs a parameter within ``EDGE_FRACTION`` of
    the end of its plausible range (the catalogue's bounds) is being stretched
    to imitate something else as often as it is the answer: it keeps its name
@@ -132,6 +134,22 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     The suite's earlier runs never named a mis-set parameter (0/16 in the sixth and seventh): the spectral
     re-tune, which rule 1 reads, fits four parameters of an equivalent-linear model.
 
+14. **A mis-set call needs its own check** (stop 24): "nothing is missing, but X is mis-set" from rule 1
+    (the re-tuned baseline fits within noise with X moved beyond its stated uncertainty) or rule 4 (the
+    best candidate only re-sets file parameters) has **low** confidence: no test there tells a mis-set X
+    from a mechanism with the same effect, and a name would have had to pass rules 8, 10 and 11 first.
+    Only rule 13's mis-set, simulated on a second track against the other parameters, keeps moderate.
+    Rule 4 never raises a confidence either (until stop 24 it set moderate, also on a rule-7 low).
+    Set looking at the stored diagnoses of suite runs six to ten: the mis-set calls of rules 1 and 4
+    were 0 right of 7 (mechanism-8048, 9056, 9064, 9068, null-9008, outside-9094 at moderate,
+    mechanism-11034 at high - a conicity of 0.049, the file's 0.021, taken for the contact reference
+    amplitude and creep reduction); rule 13's were right on 4 of 5 parameter-only cases, and it called 3 broken anti-roll
+    bars a secondary vertical stiffness (a roll stiffness, but not the bar, which no re-tune holds).
+15. **Beside an unexplained residual nothing is called mis-set** (stop 24): the re-tune's moves there did
+    not remove the misfit, so they compensate for what is missing (rule 1 calls a move mis-set only where
+    the re-tune fits). They are kept as ``moved`` and given in the reasons.  In the same stored runs 19
+    unexplained verdicts listed mis-set parameters; one was right (outside-8098, the stiff air springs).
+
 BIC differences follow Kass & Raftery (1995, JASA 90:773): above 10 "very
 strong", 6-10 "strong".
 """
@@ -178,11 +196,13 @@ class Verdict:
     reasons: tuple = ()
     mis_set: tuple = ()
     extra: dict = field(default_factory=dict)
+    moved: tuple = ()            # re-tune moves beyond the stated uncertainty not called mis-set (rule 15)
 
     def to_dict(self) -> dict:
         return {"outcome": self.outcome, "headline": self.headline, "confidence": self.confidence,
                 "named": list(self.named), "alternatives": list(self.alternatives), "reasons": list(self.reasons),
-                "mis_set": list(self.mis_set), "structure": None if self.best is None else self.best.key}
+                "mis_set": list(self.mis_set), "moved": list(self.moved),
+                "structure": None if self.best is None else self.best.key}
 
 
 def within_noise(fr, alpha: float = ALPHA) -> bool:
@@ -296,10 +316,36 @@ def _retune_checked(v: "Verdict", params) -> "Verdict":
     else:
         head = (f"nothing is missing: {v.best.key} fits by moving {', '.join(c['parameter'] for c in ch)} within "
                 f"the file's stated uncertainty ({why})")
-    return replace(v, outcome="nothing_missing", headline=head, confidence="moderate", named=(), alternatives=(),
+    conf = "low" if moved else at_most(v.confidence, "moderate")
+    return replace(v, outcome="nothing_missing", headline=head, confidence=conf, named=(), alternatives=(),
                    mis_set=tuple(v.mis_set) + tuple(moved),
                    reasons=v.reasons + (f"{v.best.key} only re-sets file parameters within "
-                                        f"{RETUNE_UNCERTAINTIES:g} stated uncertainties: {why}",))
+                                        f"{RETUNE_UNCERTAINTIES:g} stated uncertainties: {why}",)
+                   + ((UNCHECKED_MIS_SET,) if moved else ()))
+
+
+#: Confidences from the weakest; a rule may lower a verdict's confidence, never raise it.
+CONFIDENCES = ("low", "moderate", "high")
+#: Rule 14's reason.
+UNCHECKED_MIS_SET = ("a mis-set parameter called from a fit alone (rule 1 or 4) is not checked against a mechanism "
+                     "with the same effect: low confidence")
+
+
+def at_most(confidence: str, cap: str) -> str:
+    """``confidence``, lowered to ``cap`` where it is higher (``n/a`` stays)."""
+    if confidence not in CONFIDENCES:
+        return confidence
+    return CONFIDENCES[min(CONFIDENCES.index(confidence), CONFIDENCES.index(cap))]
+
+
+def _unexplained_moves(v: "Verdict") -> "Verdict":
+    """Rule 15: beside an unexplained residual the re-tune's moves are compensation, not mis-set parameters."""
+    if v.outcome != "unexplained" or not v.mis_set:
+        return v
+    why = "; ".join(f"{m['parameter']} {m['file_value']:.4g} -> {m['fitted_value']:.4g}" for m in v.mis_set)
+    return replace(v, mis_set=(), moved=tuple(v.mis_set),
+                   reasons=v.reasons + (f"the re-tune moved {why} by more than the stated uncertainty without removing "
+                                        "the residual: not called mis-set",))
 
 
 def _edge_checked(v: "Verdict") -> "Verdict":
@@ -382,7 +428,8 @@ def decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None, par
     v = _signature_checked(_edge_checked(_retune_checked(_own_mis_set(v, params), params)), signature)
     v = _models_checked(v, spectral_gain)
     ref = reference(baseline, retuned)
-    return _simulated_retune(_challenge_checked(_withdrawn(v, challenge, ref), challenge), challenge, ref, params)
+    v = _simulated_retune(_challenge_checked(_withdrawn(v, challenge, ref), challenge), challenge, ref, params)
+    return _unexplained_moves(v)
 
 
 def challenge_wanted(v: "Verdict") -> bool:
@@ -541,13 +588,14 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
                        "the baseline")
     if retuned is not None and within_noise(retuned):
         ms = tuple(mis_set)
+        why = ("re-tuned baseline within noise",)
         if ms:
             names = ", ".join(m["parameter"] for m in ms)
             head = f"nothing is missing, but {names} {'is' if len(ms) == 1 else 'are'} mis-set in the vehicle file"
+            why += (UNCHECKED_MIS_SET,)
         else:
             head = "nothing is missing: re-tuning the file's parameters within their uncertainty fits the recording"
-        return Verdict("nothing_missing", head, "high", best=retuned, reasons=("re-tuned baseline within noise",),
-                       mis_set=ms)
+        return Verdict("nothing_missing", head, "low" if ms else "high", best=retuned, reasons=why, mis_set=ms)
     cands = sorted([c for c in candidates if np.isfinite(c.bic)], key=lambda c: c.bic)
     prs = sorted([p for p in pairs if np.isfinite(p.bic)], key=lambda c: c.bic)
     if not cands:

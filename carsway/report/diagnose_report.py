@@ -154,6 +154,10 @@ def _ranking_rows(d: dict) -> list[list]:
     return rows
 
 
+#: The line of a parameter the re-tune moved without removing the residual (verdict rule 15).
+MOVED = "moved by the re-tune, which does not remove the residual (so not called mis-set): "
+
+
 def build_sections(d: dict, tables: dict) -> list[Section]:
     head = Section("Verdict")
     head.text(d["headline"] + (f" (confidence: {d['confidence']})" if d.get("confidence") not in (None, "n/a") else ""))
@@ -161,6 +165,9 @@ def build_sections(d: dict, tables: dict) -> list[Section]:
         head.text(f"{n['title']}: {n['description']} ({n.get('notes', '')})")
     for m in d.get("mis_set", []):
         head.text(f"mis-set: {m['parameter']} {m['file_value']:.4g} -> {m['fitted_value']:.4g} "
+                  f"({m['change'] * 100:+.0f} %, stated uncertainty ±{m['stated_uncertainty'] * 100:.0f} %)")
+    for m in d.get("moved", []):
+        head.text(f"{MOVED}{m['parameter']} {m['file_value']:.4g} -> {m['fitted_value']:.4g} "
                   f"({m['change'] * 100:+.0f} %, stated uncertainty ±{m['stated_uncertainty'] * 100:.0f} %)")
     if d.get("notes"):
         head.bullets(d["notes"])
@@ -275,6 +282,8 @@ def summary_lines(d: dict) -> list[str]:
         out.append(f"  {n['description']}")
     for m in d.get("mis_set", []):
         out.append(f"  mis-set: {m['parameter']} {m['file_value']:.4g} -> {m['fitted_value']:.4g}")
+    for m in d.get("moved", []):
+        out.append(f"  {MOVED}{m['parameter']} {m['file_value']:.4g} -> {m['fitted_value']:.4g}")
     mis = d.get("misfit") or {}
     if mis.get("before_db") is not None:
         line = (f"misfit beyond estimation noise (log-spectral distance): before {fmt(mis['before_db'])} dB, after "

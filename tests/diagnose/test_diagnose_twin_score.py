@@ -39,7 +39,8 @@ def test_a_mis_set_call_where_the_truth_moved_no_parameter_is_wrong():
     unloading: "nothing is missing, but creep.reduction, creep.friction_coefficient are mis-set");
     on an outside case only the parameter it moved is right (its truth_values, as a suite CSV holds them)."""
     damper = str({"outside": "failed lateral damper", "lateral_damper.c1_nspm": 9000.0})
-    rows = [row("mechanism", "nothing_missing", False, named="creep.reduction;creep.friction_coefficient"),
+    rows = [row("mechanism", "nothing_missing", False, named="creep.reduction;creep.friction_coefficient")
+            | {"confidence": "moderate"},
             row("mechanism", "mechanism", True),
             row("pair", "unexplained", False, named="geometry.yaw_damper_half_span_m"),
             row("outside", "nothing_missing", True, named="lateral_damper.c1_nspm") | {"truth_values": damper},
@@ -48,6 +49,8 @@ def test_a_mis_set_call_where_the_truth_moved_no_parameter_is_wrong():
     tab = score_table(rows).set_index("kind")
     assert tab.loc["mechanism", "wrong mis-set"] == 1 and tab.loc["pair", "wrong mis-set"] == 1
     assert tab.loc["outside", "mis-set named"] == "1/3" and tab.loc["outside", "wrong mis-set"] == 1
+    # of them, said with high or moderate confidence: the mechanism case's (the others have none)
+    assert tab.loc["mechanism", "confident wrong mis-set"] == 1 and tab.loc["pair", "confident wrong mis-set"] == 0
 
 
 def test_changed_parameters_reads_the_truth_as_run_and_as_stored():

@@ -451,3 +451,65 @@ def test_a_mechanism_that_moves_file_parameters_within_one_uncertainty_calls_not
     ser.theta = {"damper_series_stiffness.series_stiffness_npm": k0 * (1 + u) ** 1.5}
     v = decide(base, None, [ser], params=params)
     assert [m["parameter"] for m in v.mis_set] == ["yaw_damper.series_stiffness_npm"] and "mis-set" in v.headline
+
+
+def test_a_mis_set_call_from_a_fit_alone_has_low_confidence():
+    """Rule 14 (verdict.py): "nothing is missing, but X is mis-set" from rule 1 (the re-tuned baseline within
+    noise) or rule 4 (a candidate that only re-sets file parameters) is not checked against a mechanism with
+    the same effect. The tenth twin run's mechanism-11034 (a conicity of 0.049 where the file says
+    0.021) got "... contact.reference_amplitude_m, creep.reduction are mis-set", high, from rule 1; the
+    seventh run's mechanism-9064 (yaw-damper unloading) "... creep.reduction ... mis-set", moderate, from
+    rule 4 (creep saturation 1.1 and 2.0 stated uncertainties from the file)."""
+    from pathlib import Path
+
+    from carsway.diagnose.catalogue import DamperSeriesStiffness
+    from carsway.model.param_files import load_vehicle
+
+    params = load_vehicle(Path(__file__).resolve().parents[1] / "data" / "diagnose" / "baseline.toml")
+    quiet, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    retuned = _fit((), 0.8 * quiet.n_valid, 6, 1.0, quiet)
+    moved = ({"parameter": "contact.reference_amplitude_m", "file_value": 0.0055, "fitted_value": 0.0039, "sd": 3e-4,
+              "change": -0.29, "stated_uncertainty": 0.2},)
+    v = decide(base, retuned, [], mis_set=moved)
+    assert v.outcome == "nothing_missing" and "is mis-set" in v.headline and v.confidence == "low"
+    assert any("not checked against a mechanism" in r for r in v.reasons)
+    assert decide(base, retuned, []).confidence == "high"      # re-tuned within its uncertainty: nothing mis-set
+    # rule 4 beyond one stated uncertainty: low, where the name would have been high
+    ser = _fit((DamperSeriesStiffness(),), quiet.n_valid, 4, 1.0, quiet)
+    k0, u = params.get("yaw_damper.series_stiffness_npm"), params.uncertainty("yaw_damper.series_stiffness_npm")
+    ser.theta = {"damper_series_stiffness.series_stiffness_npm": k0 * (1 + u) ** 1.5}
+    assert decide(base, None, [ser]).confidence == "high"     # without the file: a name, high
+    v = decide(base, None, [ser], params=params)
+    assert v.outcome == "nothing_missing" and v.mis_set and v.confidence == "low"
+    # within one uncertainty: the name's confidence, at most moderate - never raised (a rule-7 low stays low)
+    ser.theta = {"damper_series_stiffness.series_stiffness_npm": k0 * (1 + u) ** 0.4}
+    v = decide(base, None, [ser], params=params)
+    assert v.outcome == "nothing_missing" and not v.mis_set and v.confidence == "moderate"
+
+
+def test_at_most_lowers_and_never_raises():
+    from carsway.diagnose.verdict import at_most
+
+    assert at_most("high", "moderate") == "moderate" and at_most("low", "moderate") == "low"
+    assert at_most("moderate", "high") == "moderate" and at_most("n/a", "moderate") == "n/a"
+
+
+def test_beside_an_unexplained_residual_nothing_is_called_mis_set():
+    """Rule 15 (verdict.py): the re-tune's moves that did not remove the residual compensate for what is
+    missing; the seventh twin run's mechanism-9069 (a flexible mode) was "unexplained" with
+    creep.reduction listed mis-set. They are kept as ``moved``, in the reasons, and the summary says so."""
+    from carsway.report.diagnose_report import MOVED, summary_lines
+
+    _, loud = _maps()
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    retuned = _fit((), 2.9 * loud.n_valid, 6, 2.9, loud)
+    moved = ({"parameter": "creep.reduction", "file_value": 0.665, "fitted_value": 0.45, "sd": 0.02,
+              "change": -0.32, "stated_uncertainty": 0.3},)
+    v = decide(base, retuned, [_fit((YawDamperUnloading(),), 2.8 * loud.n_valid, 8, 2.8, loud)], mis_set=moved)
+    assert v.outcome == "unexplained" and v.mis_set == () and v.moved == moved
+    assert any("creep.reduction 0.665 -> 0.45" in r and "not called mis-set" in r for r in v.reasons)
+    d = {"headline": v.headline, "confidence": v.confidence, **v.to_dict()}
+    lines = summary_lines(d)
+    assert not any("mis-set:" in s for s in lines)
+    assert f"  {MOVED}creep.reduction 0.665 -> 0.45" in lines
