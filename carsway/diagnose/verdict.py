@@ -12,8 +12,11 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
 2. **A named mechanism** only if all hold for the best candidate (lowest BIC):
    it improves on the re-tuned baseline by ``DELTA_BIC_NAME`` or more, its
    held-out chi^2 per cell is lower than the re-tuned baseline's (where both
-   have one: the simulated baseline and re-tuned baseline have none, so a
-   decision made by simulation does not apply this test to singles), it
+   have one: the simulated re-tuned baseline has none, so a decision made by
+   simulation applies this test to singles only where the baseline is the
+   reference - and the simulated baseline carries the spectral baseline's
+   score, so the test then compares two models' scores; it blocked no name in
+   the stored suite runs 6-10, docs/diagnose.md Limits), it
    *explains* the residual (fits within noise, or removes at least
    ``EXPLAINED_FRACTION`` of the excess chi^2 and leaves (almost) no finding), and
    it is *distinct*: the runner-up's BIC is at least ``DELTA_BIC_DISTINCT``
