@@ -315,7 +315,8 @@ def _retune_checked(v: "Verdict", params) -> "Verdict":
                     f"({c['n_uncertainties']:.1f} stated uncertainties)" for c in ch)
     if moved:
         names = ", ".join(c["parameter"] for c in moved)
-        head = f"nothing is missing, but {names} {'is' if len(moved) == 1 else 'are'} mis-set in the vehicle file"
+        head = (f"nothing is missing, but {names} {'is' if len(moved) == 1 else 'are'} mis-set in the vehicle file"
+                f"{UNCHECKED_HEAD}")
     else:
         head = (f"nothing is missing: {v.best.key} fits by moving {', '.join(c['parameter'] for c in ch)} within "
                 f"the file's stated uncertainty ({why})")
@@ -329,6 +330,8 @@ def _retune_checked(v: "Verdict", params) -> "Verdict":
 
 #: Confidences from the weakest; a rule may lower a verdict's confidence, never raise it.
 CONFIDENCES = ("low", "moderate", "high")
+#: Rule 14's words in the headline.
+UNCHECKED_HEAD = " (not checked against a mechanism with the same effect)"
 #: Rule 14's reason.
 UNCHECKED_MIS_SET = ("a mis-set parameter called from a fit alone (rule 1 or 4) is not checked against a mechanism "
                      "with the same effect: low confidence")
@@ -594,7 +597,8 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
         why = ("re-tuned baseline within noise",)
         if ms:
             names = ", ".join(m["parameter"] for m in ms)
-            head = f"nothing is missing, but {names} {'is' if len(ms) == 1 else 'are'} mis-set in the vehicle file"
+            head = (f"nothing is missing, but {names} {'is' if len(ms) == 1 else 'are'} mis-set in the vehicle file"
+                    f"{UNCHECKED_HEAD}")
             why += (UNCHECKED_MIS_SET,)
         else:
             head = "nothing is missing: re-tuning the file's parameters within their uncertainty fits the recording"

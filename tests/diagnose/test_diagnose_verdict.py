@@ -473,6 +473,7 @@ def test_a_mis_set_call_from_a_fit_alone_has_low_confidence():
               "change": -0.29, "stated_uncertainty": 0.2},)
     v = decide(base, retuned, [], mis_set=moved)
     assert v.outcome == "nothing_missing" and "is mis-set" in v.headline and v.confidence == "low"
+    assert v.headline.endswith("(not checked against a mechanism with the same effect)")
     assert any("not checked against a mechanism" in r for r in v.reasons)
     assert decide(base, retuned, []).confidence == "high"      # re-tuned within its uncertainty: nothing mis-set
     # rule 4 beyond one stated uncertainty: low, where the name would have been high
@@ -482,6 +483,7 @@ def test_a_mis_set_call_from_a_fit_alone_has_low_confidence():
     assert decide(base, None, [ser]).confidence == "high"     # without the file: a name, high
     v = decide(base, None, [ser], params=params)
     assert v.outcome == "nothing_missing" and v.mis_set and v.confidence == "low"
+    assert "mis-set in the vehicle file (not checked against a mechanism" in v.headline
     # within one uncertainty: the name's confidence, at most moderate - never raised (a rule-7 low stays low)
     ser.theta = {"damper_series_stiffness.series_stiffness_npm": k0 * (1 + u) ** 0.4}
     v = decide(base, None, [ser], params=params)
