@@ -216,6 +216,15 @@ def challenged(diag, base):
     return replace(diag, decision={**dec, "challenge": ch}).redecided(base)
 
 
+def scored_row(truth, diag) -> dict:
+    """:func:`score` with the truth's and the named values as text (the CSV's ``truth_values``, which the
+    table reads for the outside cases' moved parameters, and ``named_values``)."""
+    row = score(truth, diag)
+    row["truth_values"] = str({k: round(v, 6) if isinstance(v, float) else v for k, v in truth.values.items()})
+    row["named_values"] = str([{k: round(v, 6) for k, v in n["parameters"].items()} for n in diag.named])
+    return row
+
+
 def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
     """Rows of the stored diagnoses of ``folder`` with the residual maps and the verdict made again by the
     current rules (:func:`at_floor`, at the run's floor or at ``floor_db``; the fitted values, and the
@@ -235,7 +244,7 @@ def rescore(folder: Path, floor_db: float | None = None) -> pd.DataFrame:
             print(f"  {kept['truth'].case}: second-track check simulated ({ch['named']}: gain {ch['gain']:.1f}, "
                   f"margin {ch['margin']:.1f})", file=sys.stderr, flush=True)
             diag = checked
-        row = score(kept["truth"], diag)
+        row = scored_row(kept["truth"], diag)
         row["code"] = code_version() + " (re-decided" + ("" if floor_db is None else f", floor {floor_db:g} dB") + ")"
         rows.append(row)
     if not rows:
@@ -283,9 +292,7 @@ def run(n_cases: int, out: Path, resume: bool, save: Path | None = None, only=No
             diag = run_case(rec, base, config)
             if keep is not None:
                 keep_diagnosis(keep, c["truth"], diag)
-            row = score(c["truth"], diag)
-            row["truth_values"] = str({k: round(v, 6) if isinstance(v, float) else v for k, v in c["truth"].values.items()})
-            row["named_values"] = str([{k: round(v, 6) for k, v in n["parameters"].items()} for n in diag.named])
+            row = scored_row(c["truth"], diag)
             row["recording_sim_s"] = t_sim / len(cases)
             row["code"] = code
             pd.DataFrame([row]).reindex(columns=COLUMNS).to_csv(out, mode="a", header=not out.exists(), index=False)

@@ -459,7 +459,8 @@ def score_table(rows) -> pd.DataFrame:
                     "wrong mis-set": _wrong_mis_set(g, kind),
                     "confident wrong mis-set": _wrong_mis_set(g, kind, confident=True),
                     "median parameter error": float(np.nanmedian(g["parameter_error"])) if g["parameter_error"].notna().any() else float("nan"),
-                    "median misfit after/before": float(np.nanmedian(g["misfit_ratio"])),
+                    "median misfit after/before": float(np.nanmedian(g["misfit_ratio"]))
+                    if g["misfit_ratio"].notna().any() else float("nan"),
                     "mean time [s]": float(np.nanmean(g["time_s"]))})
     return pd.DataFrame(out)
 
