@@ -143,6 +143,12 @@ Rules (issue 5 §3; notes §10 "two questions come first"):
     from a mechanism with the same effect, and a name would have had to pass rules 8, 10 and 11 first.
     Only rule 13's mis-set, simulated on a second track against the other parameters, keeps moderate.
     Rule 4 never raises a confidence either (until stop 24 it set moderate, also on a rule-7 low).
+    And a re-tune that fits within noise only by moving a parameter beyond its stated uncertainty does not
+    end the diagnosis where the best candidate is ``DELTA_BIC_NAME`` or more lower in BIC and explains:
+    the candidate rules (2 and after) judge the candidates against it, and a name they make replaces the
+    mis-set call (issue 5 §3: re-tune *within* the stated uncertainty first).  The tenth run's
+    mechanism-11034 had the conicity candidate 169 lower in BIC than that re-tune, both within noise;
+    re-decided it is named conicity, low (rule 10), at 0.04934 for a truth of 0.04931.
     Set looking at the stored diagnoses of suite runs six to ten: the mis-set calls of rules 1 and 4
     were 0 right of 7 (mechanism-8048, 9056, 9064, 9068, null-9008, outside-9094 at moderate,
     mechanism-11034 at high - a conicity of 0.049, the file's 0.021, taken for the contact reference
@@ -602,7 +608,22 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
             why += (UNCHECKED_MIS_SET,)
         else:
             head = "nothing is missing: re-tuning the file's parameters within their uncertainty fits the recording"
-        return Verdict("nothing_missing", head, "low" if ms else "high", best=retuned, reasons=why, mis_set=ms)
+        r1 = Verdict("nothing_missing", head, "low" if ms else "high", best=retuned, reasons=why, mis_set=ms)
+        fitted = [c for c in candidates if np.isfinite(c.bic)]
+        rival = min(fitted, key=lambda c: c.bic) if (ms and fitted) else None
+        if rival is None or not (retuned.bic - rival.bic >= DELTA_BIC_NAME and explains(rival, retuned, baseline)):
+            return r1
+        # rule 14: a re-tune that fits only beyond the stated uncertainty does not end the diagnosis where a
+        # candidate does far better; the candidate rules decide, and only a name replaces the mis-set call
+        v = _judge(baseline, retuned, candidates, pairs, mis_set, titles, reasons + [
+            f"the re-tuned baseline fits within noise only with {names} beyond the stated uncertainty, and "
+            f"{rival.key} is {retuned.bic - rival.bic:.1f} lower in BIC: the candidates are judged (rule 14)"])
+        return v if v.outcome == "mechanism" else r1
+    return _judge(baseline, ref, candidates, pairs, mis_set, titles, reasons)
+
+
+def _judge(baseline, ref, candidates, pairs, mis_set, titles, reasons) -> Verdict:
+    """Rules 2, 3, 6 and 7: the candidates (and pairs) against the reference ``ref``."""
     cands = sorted([c for c in candidates if np.isfinite(c.bic)], key=lambda c: c.bic)
     prs = sorted([p for p in pairs if np.isfinite(p.bic)], key=lambda c: c.bic)
     if not cands:

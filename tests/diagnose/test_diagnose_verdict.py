@@ -515,3 +515,35 @@ def test_beside_an_unexplained_residual_nothing_is_called_mis_set():
     lines = summary_lines(d)
     assert not any("mis-set:" in s for s in lines)
     assert f"  {MOVED}creep.reduction 0.665 -> 0.45" in lines
+
+
+def test_a_re_tune_that_fits_only_beyond_its_uncertainty_leaves_the_candidates_to_speak():
+    """Rule 14 (verdict.py): the tenth twin run's mechanism-11034 hid a conicity of 0.049 (the file: 0.021).
+    Its simulated re-tuned baseline fitted within noise by moving the contact reference amplitude and the
+    creep reduction 1.85 and 1.5 stated uncertainties (BIC 349.8 on 336 cells), and the verdict stopped
+    there: "nothing is missing, but ... are mis-set", high. The simulated conicity candidate was within
+    noise too, at BIC 180.7. Where a candidate is DELTA_BIC_NAME better and explains, it is judged (and
+    named if the rules name it); a candidate that does not do far better leaves the mis-set call."""
+    from carsway.diagnose.verdict import DELTA_BIC_NAME
+
+    quiet, loud = _maps()
+    n = quiet.n_valid
+    base = _fit((), 3 * loud.n_valid, 2, 3.0, loud)
+    retuned = _fit((), 0.8 * n, 6, float("nan"), quiet)
+    moved = ({"parameter": "contact.reference_amplitude_m", "file_value": 0.0055, "fitted_value": 0.0039, "sd": 3e-4,
+              "change": -0.29, "stated_uncertainty": 0.2},)
+    con = _fit((Conicity(),), 0.8 * n - 170.0, 7, float("nan"), quiet)
+    other = _fit((YawDamperUnloading(),), 0.8 * n, 8, float("nan"), quiet)
+    v = decide(base, retuned, [con, other], mis_set=moved)
+    assert v.outcome == "mechanism" and v.named == ("conicity",)
+    assert any("the candidates are judged (rule 14)" in r for r in v.reasons)
+    # not far enough ahead: the re-tune's low-confidence mis-set call stays
+    con.chi2 = 0.8 * n - 4.0 * np.log(n) + 5.0
+    con.bic = con.chi2 + 7 * np.log(n)
+    assert retuned.bic - con.bic < DELTA_BIC_NAME
+    v = decide(base, retuned, [con, other], mis_set=moved)
+    assert v.outcome == "nothing_missing" and v.confidence == "low" and v.mis_set == moved
+    # within its uncertainty the re-tune ends the diagnosis whatever the candidates do (rule 1)
+    con.chi2, con.bic = 0.8 * n - 170.0, 0.8 * n - 170.0 + 7 * np.log(n)
+    v = decide(base, retuned, [con, other])
+    assert v.outcome == "nothing_missing" and v.confidence == "high"
