@@ -211,6 +211,14 @@ MECHANISM_CASES = ("yaw_damper_unloading", "damper_series_stiffness", "conicity"
 OUTSIDE_CASES = {"failed lateral damper": {"lateral_damper.c1_nspm": 0.15},
                  "broken anti-roll bar": {"secondary.anti_roll_stiffness_nmprad": 0.05},
                  "stiff air springs": {"secondary.lateral_stiffness_npm": 3.0}}
+#: The file parameters each hidden mechanism of :func:`_mechanism` moves (far beyond their stated
+#: uncertainty): calling one of them mis-set in such a case is the right parameter, not a wrong one.
+MECHANISM_FILE_PARAMETERS = {
+    "yaw_damper_unloading": {"yaw_damper.unloading_velocity_mps", "yaw_damper.c2_nspm"},
+    "damper_series_stiffness": {"yaw_damper.series_stiffness_npm"},
+    "conicity": {"contact.conicity", "contact.conicity_at_reference"},
+    "creep_saturation": {"creep.reduction", "creep.friction_coefficient"},
+    "bump_stop": {"bump_stop.gap_m", "bump_stop.stiffness_npm"}}
 #: The main parameter of each hidden mechanism, scored against the diagnosis.
 MAIN_PARAMETER = {"yaw_damper_unloading": "unloading_velocity_mps", "damper_series_stiffness": "series_stiffness_npm",
                   "conicity": "conicity", "creep_saturation": "creep_scale", "bump_stop": "gap_m",
@@ -365,7 +373,7 @@ def score(truth: TwinTruth, diag) -> dict:
         row["right"] = diag.outcome != "mechanism"
         row["wrong_name"] = confident
     row["mis_set"] = ";".join(m["parameter"] for m in diag.verdict.mis_set) or "-"
-    changed = changed_parameters(truth.kind, truth.values)
+    changed = changed_parameters(truth.kind, truth.values, row["truth"])
     if changed:
         row["mis_set_found"] = any(m["parameter"] in changed for m in diag.verdict.mis_set)
     errs = []
@@ -382,13 +390,17 @@ def score(truth: TwinTruth, diag) -> dict:
     return row
 
 
-def changed_parameters(kind: str, values) -> set:
-    """The file parameters a truth moved beyond their stated uncertainty: the parameter-only case's one and
-    the outside case's (``values``: the truth's values, or their ``str`` as a suite CSV holds them).
-    Nothing else moves one that far (``_jitter``: at most 0.8 uncertainties), so any other parameter
-    called mis-set is a wrong one."""
+def changed_parameters(kind: str, values, truth: str = "") -> set:
+    """The file parameters a truth moved beyond their stated uncertainty: the parameter-only case's one, the
+    outside case's (``values``: the truth's values, or their ``str`` as a suite CSV holds them) and those
+    the hidden mechanisms of a mechanism or pair case move (``truth``: their keys joined by "+",
+    :data:`MECHANISM_FILE_PARAMETERS`; a creep saturation is a creep reduction far off).  Nothing else moves
+    one that far (``_jitter``: at most 0.8 uncertainties), so any other parameter called mis-set is a
+    wrong one."""
     import ast
 
+    if kind in ("mechanism", "pair"):
+        return set().union(*(MECHANISM_FILE_PARAMETERS.get(k, set()) for k in str(truth).split("+")))
     if kind not in ("parameter", "outside"):
         return set()
     if isinstance(values, str):
@@ -413,6 +425,11 @@ def _wrong_mis_set(g: pd.DataFrame, kind: str, confident: bool = False):
     if kind in ("parameter", "outside"):
         found = _mis_set_found(g, kind)
         return "-" if found is None else int((named & ~found).sum())
+    if kind in ("mechanism", "pair") and "truth" in g:
+        # wrong where a parameter called mis-set is not one the hidden mechanisms move
+        own = [changed_parameters(kind, None, t) for t in g["truth"]]
+        listed = [set(str(m).split(";")) - {"-"} for m in g["mis_set"].fillna("-")]
+        named &= pd.Series([bool(b - a) for a, b in zip(own, listed)], index=g.index)
     return int(named.sum())
 
 
@@ -438,8 +455,8 @@ def score_table(rows) -> pd.DataFrame:
     discovery without a false name.  "mis-set named" counts the parameter-only and outside cases whose
     moved file parameter (:func:`changed_parameters`) is among the diagnosis' mis-set parameters; "wrong
     mis-set" the cases of any kind that call a parameter mis-set which the truth did not move (on a
-    parameter-only or outside case: without the moved one; "-" for rows scored before the ``mis_set``
-    column), and "confident wrong mis-set" those of them with high or moderate confidence.  A mis-set
+    parameter-only or outside case: without the moved one; on a mechanism or pair case: one its
+    mechanisms do not move; "-" for rows scored before the ``mis_set`` column), and "confident wrong mis-set" those of them with high or moderate confidence.  A mis-set
     call is a statement about the cause, so a wrong one is as wrong as a wrong name.
     "right where visible" counts, of the mechanism and pair cases whose baseline misfits the recording
     beyond the noise at all (misfit before > 0 dB), those named right: where the baseline fits within

@@ -59,8 +59,36 @@ def test_changed_parameters_reads_the_truth_as_run_and_as_stored():
     assert changed_parameters("parameter", {"secondary.lateral_stiffness_npm": 3.0e5}) == {"secondary.lateral_stiffness_npm"}
     assert changed_parameters("outside", "{'outside': 'broken anti-roll bar', "
                                          "'secondary.anti_roll_stiffness_nmprad': 1.0}") == {"secondary.anti_roll_stiffness_nmprad"}
-    assert changed_parameters("mechanism", {"conicity.conicity": 0.01}) == set()
-    assert changed_parameters("outside", "not a dict") == set()
+    assert changed_parameters("mechanism", {"conicity.conicity": 0.01}, "conicity") == {
+        "contact.conicity", "contact.conicity_at_reference"}
+    assert changed_parameters("null", {}) == set() and changed_parameters("outside", "not a dict") == set()
+
+
+def test_a_mechanism_case_calling_its_own_file_parameter_mis_set_is_not_wrong():
+    """The twin's creep saturation is the file's creep reduction (and friction) far off (twin._mechanism):
+    the tenth run's mechanism-11067 ended "nothing is missing, but creep.reduction is mis-set" - the right
+    parameter, so not a wrong mis-set; a yaw-damper unloading called a creep reduction is one."""
+    rows = [row("mechanism", "nothing_missing", False, named="creep.reduction") | {"truth": "creep_saturation"},
+            row("mechanism", "nothing_missing", False, named="creep.reduction") | {"truth": "yaw_damper_unloading"},
+            row("pair", "unexplained", False, named="contact.conicity") | {"truth": "yaw_damper_unloading+conicity"}]
+    tab = score_table(rows).set_index("kind")
+    assert tab.loc["mechanism", "wrong mis-set"] == 1 and tab.loc["pair", "wrong mis-set"] == 0
+
+
+def test_the_file_parameters_of_each_hidden_mechanism_are_those_it_moves():
+    """MECHANISM_FILE_PARAMETERS against twin._mechanism itself: the parameters that differ from the
+    vehicle it was given are among the listed ones (the conicity at the reference amplitude moves only
+    with a conicity raised above it), and only flexible mode, accelerometer and track shape move none."""
+    import numpy as np
+
+    from carsway.diagnose.twin import MECHANISM_CASES, MECHANISM_FILE_PARAMETERS, _mechanism, twin_baseline
+
+    base = twin_baseline("original")
+    for key in MECHANISM_CASES:
+        p = _mechanism(key, base, np.random.default_rng(3), ("carbody_front_y", "bogie_front_y"))[0]
+        moved = {d for d, v in base.items() if isinstance(v, (int, float)) and p.get(d) != v}
+        listed = MECHANISM_FILE_PARAMETERS.get(key, set())
+        assert moved <= listed and bool(moved) == bool(listed), (key, moved)
 
 
 def test_a_parameter_only_truth_stays_in_the_plausible_range():
