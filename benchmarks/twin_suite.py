@@ -197,7 +197,7 @@ def challenged(diag, base):
     names = diag.sensitivity.top(MAX_CHALLENGE) if diag.sensitivity is not None else []
     stored = dec.get("challenge") or {}
     named = v.best
-    if v.outcome == "nothing_missing" and withdrawn(v.reasons):     # rule 12 withdrew the stored check's name
+    if withdrawn(v.reasons):     # rule 12 withdrew the stored check's name (to "nothing is missing" or "unexplained")
         named = next((c for c in tuple(dec["candidates"]) + tuple(dec["pairs"]) if c.key == stored.get("named")),
                      None)
     if named is None or not (challenge_wanted(v) or retune_wanted(v) or withdrawn(v.reasons)):
