@@ -320,9 +320,7 @@ def _retune_checked(v: "Verdict", params) -> "Verdict":
     why = "; ".join(f"{c['parameter']} {c['file_value']:.4g} -> {c['fitted_value']:.4g} "
                     f"({c['n_uncertainties']:.1f} stated uncertainties)" for c in ch)
     if moved:
-        names = ", ".join(c["parameter"] for c in moved)
-        head = (f"nothing is missing, but {names} {'is' if len(moved) == 1 else 'are'} mis-set in the vehicle file"
-                f"{UNCHECKED_HEAD}")
+        head = _unchecked_mis_set_head([c["parameter"] for c in moved])
     else:
         head = (f"nothing is missing: {v.best.key} fits by moving {', '.join(c['parameter'] for c in ch)} within "
                 f"the file's stated uncertainty ({why})")
@@ -341,6 +339,12 @@ UNCHECKED_HEAD = " (not checked against a mechanism with the same effect)"
 #: Rule 14's reason.
 UNCHECKED_MIS_SET = ("a mis-set parameter called from a fit alone (rule 1 or 4) is not checked against a mechanism "
                      "with the same effect: low confidence")
+
+
+def _unchecked_mis_set_head(names) -> str:
+    """Rule 14's headline of parameters called mis-set from a fit alone (rules 1 and 4)."""
+    return (f"nothing is missing, but {', '.join(names)} {'is' if len(names) == 1 else 'are'} mis-set in the "
+            f"vehicle file{UNCHECKED_HEAD}")
 
 
 def at_most(confidence: str, cap: str) -> str:
@@ -603,8 +607,7 @@ def _decide(baseline, retuned, candidates, pairs=(), mis_set=(), titles=None) ->
         why = ("re-tuned baseline within noise",)
         if ms:
             names = ", ".join(m["parameter"] for m in ms)
-            head = (f"nothing is missing, but {names} {'is' if len(ms) == 1 else 'are'} mis-set in the vehicle file"
-                    f"{UNCHECKED_HEAD}")
+            head = _unchecked_mis_set_head([m["parameter"] for m in ms])
             why += (UNCHECKED_MIS_SET,)
         else:
             head = "nothing is missing: re-tuning the file's parameters within their uncertainty fits the recording"
